@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from .atomic import write_bytes_atomic
-from .data import Episode
+from .data import Dataset, Episode
 
 
 @dataclass
@@ -91,3 +91,37 @@ class Run:
         if not path.exists():
             return []
         return [r for r in map(json.loads, path.read_text().splitlines()) if r["stage"] == stage]
+
+
+def git_commit() -> str:
+    """The repository's HEAD commit (``unknown`` outside a checkout), for provenance."""
+    import subprocess
+
+    out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=Path(__file__).parent)
+    return out.stdout.strip() or "unknown"
+
+
+def provenance(data: Dataset, train_commands: list[str], evaluation: Path | None, **facts: object) -> dict:
+    """What produced a checkpoint: data and its command, training commands, commit, losses, clean success."""
+    record = {
+        "data": {k: data.manifest[k] for k in ("env", "seed", "noise", "max_steps", "image_size")},
+        "data_episodes": len(data.names),
+        "data_command": f"python -m pytest_wmrobust.data collect --env {data.env} --episodes {len(data.names)} "
+                        f"--seed {data.manifest['seed']} --noise {data.manifest['noise']}",
+        "train_commands": train_commands, "commit": git_commit(), **facts,
+    }
+    if evaluation is not None:
+        ev = json.loads(evaluation.read_text())
+        wins = [r["success"] for r in ev["results"]]
+        record["clean_success"] = {"rate": sum(wins) / len(wins), "successes": sum(wins), "tasks": len(wins),
+                                   "planner": ev["settings"], "command": ev.get("command", "")}
+    return record
+
+
+def write_provenance(checkpoint: Path, record: dict) -> Path:
+    """``<checkpoint>.md`` beside the weights: the provenance record, readable and machine-parsable."""
+    from .atomic import write_text_atomic
+
+    lines = [f"# Provenance of `{checkpoint.name}`", "", "Trained here, by this repository's own commands, on data its own",
+             "commands collected (no downloaded weights).", "", "```json", json.dumps(record, indent=1), "```", ""]
+    return write_text_atomic(checkpoint.with_suffix(".md"), "\n".join(lines))

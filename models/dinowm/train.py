@@ -16,26 +16,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from pytest_wmrobust.atomic import write_text_atomic
 from pytest_wmrobust.data import Dataset
 from pytest_wmrobust.progress import Progress
-from pytest_wmrobust.training import Run, Windows, normalisation
+from pytest_wmrobust.training import Run, Windows, normalisation, provenance, write_provenance
 
+from ..pixels import to_images
 from .architecture import DinoWMConfig, MAEDecoder, PatchEncoder, mae_loss
 from .checkpoint import save_checkpoint
 from .model import DinoWM
-
-
-def _images(frames: np.ndarray) -> torch.Tensor:
-    x = torch.from_numpy(np.ascontiguousarray(frames.reshape(-1, *frames.shape[-3:])))
-    return x.permute(0, 3, 1, 2).float().div_(127.5).sub_(1.0)
 
 
 def train_encoder(data: Dataset, run: Run, cfg: DinoWMConfig, steps: int, batch: int, lr: float) -> None:
@@ -56,7 +50,7 @@ def train_encoder(data: Dataset, run: Run, cfg: DinoWMConfig, steps: int, batch:
     with Progress(steps, "steps", "encoder (MAE)", done=step) as bar:
         while step < steps:
             rng = np.random.default_rng([1, step])
-            images = _images(train[rng.integers(0, len(train), batch)])
+            images = to_images(train[rng.integers(0, len(train), batch)], cfg.image_size)
             for g in opt.param_groups:
                 g["lr"] = sched(step)
             encoder.train(), decoder.train()
@@ -68,7 +62,7 @@ def train_encoder(data: Dataset, run: Run, cfg: DinoWMConfig, steps: int, batch:
             if step % 250 == 0 or step == steps:
                 encoder.eval(), decoder.eval()
                 with torch.no_grad():
-                    v = float(mae_loss(encoder, decoder, _images(val), 0.5, torch.Generator().manual_seed(0)))
+                    v = float(mae_loss(encoder, decoder, to_images(val, cfg.image_size), 0.5, torch.Generator().manual_seed(0)))
                 run.log("encoder", step=step, train_loss=loss.item(), val_loss=v)
                 run.save("encoder", {"encoder": encoder.state_dict(), "decoder": decoder.state_dict(),
                                      "opt": opt.state_dict(), "step": step, "config": cfg.to_dict()})
@@ -77,7 +71,7 @@ def train_encoder(data: Dataset, run: Run, cfg: DinoWMConfig, steps: int, batch:
 
 def _latents(encoder: PatchEncoder, frames: np.ndarray, chunk: int = 1024) -> torch.Tensor:
     with torch.no_grad():
-        return torch.cat([encoder(_images(frames[i : i + chunk])) for i in range(0, len(frames), chunk)])
+        return torch.cat([encoder(to_images(frames[i : i + chunk], encoder.cfg.image_size)) for i in range(0, len(frames), chunk)])
 
 
 class _Cached:
@@ -163,33 +157,18 @@ def export(data: Dataset, run: Run, cfg: DinoWMConfig, out: Path, argv: list[str
     model = DinoWM(cfg, {k: v.numpy() for k, v in pred["norms"].items()})
     model.encoder.load_state_dict(enc["encoder"])
     model.predictor.load_state_dict(pred["predictor"])
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip() or "unknown"
-    provenance = {
-        "data": {k: data.manifest[k] for k in ("env", "seed", "noise", "max_steps", "image_size")},
-        "data_episodes": len(data.names),
-        "data_command": f"python -m pytest_wmrobust.data collect --env {data.env} --episodes {len(data.names)} "
-                        f"--seed {data.manifest['seed']} --noise {data.manifest['noise']}",
-        "train_commands": [
-            f"python -m pytest_wmrobust.models.dinowm.train encoder --data {data.root} --run {run.root} --steps {enc['step']}",
-            f"python -m pytest_wmrobust.models.dinowm.train predictor --data {data.root} --run {run.root} "
-            f"--steps {pred['step']} --rollout {pred.get('rollout', 3)}",
-            "python -m pytest_wmrobust.models.dinowm.train " + " ".join(argv),
-        ],
-        "encoder_steps": enc["step"], "predictor_steps": pred["step"], "commit": commit,
-        "encoder_val_loss": run.history("encoder")[-1]["val_loss"],
-        "predictor_val_loss": run.history("predictor")[-1]["val_loss"],
-        "predictor_copy_last_baseline": run.history("predictor")[-1]["copy_last_baseline"],
-    }
-    if evaluation is not None:
-        ev = json.loads(evaluation.read_text())
-        wins = [r["success"] for r in ev["results"]]
-        provenance["clean_success"] = {"rate": sum(wins) / len(wins), "successes": sum(wins), "tasks": len(wins),
-                                       "planner": ev["settings"], "command": ev.get("command", "")}
-    save_checkpoint(model, out, provenance)
-    lines = [f"# Provenance of `{out.name}`", "", "Trained here, by this repository's own commands, on data its own",
-             "commands collected (no downloaded weights).", "", "```json", json.dumps(provenance, indent=1), "```", ""]
-    write_text_atomic(out.with_suffix(".md"), "\n".join(lines))
-    print(json.dumps(provenance, indent=1))
+    record = provenance(data, [
+        f"python -m pytest_wmrobust.models.dinowm.train encoder --data {data.root} --run {run.root} --steps {enc['step']}",
+        f"python -m pytest_wmrobust.models.dinowm.train predictor --data {data.root} --run {run.root} "
+        f"--steps {pred['step']} --rollout {pred.get('rollout', 3)}",
+        "python -m pytest_wmrobust.models.dinowm.train " + " ".join(argv),
+    ], evaluation, encoder_steps=enc["step"], predictor_steps=pred["step"],
+        encoder_val_loss=run.history("encoder")[-1]["val_loss"],
+        predictor_val_loss=run.history("predictor")[-1]["val_loss"],
+        predictor_copy_last_baseline=run.history("predictor")[-1]["copy_last_baseline"])
+    save_checkpoint(model, out, record)
+    write_provenance(out, record)
+    print(json.dumps(record, indent=1))
 
 
 def main(argv: list[str] | None = None) -> None:

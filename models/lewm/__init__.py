@@ -1,0 +1,30 @@
+"""LeWM: ViT + CLS encoder with a BatchNorm projector, AdaLN-zero predictor, SIGReg; trained end to end.
+
+``load(env=...)`` gives the shipped CPU-size model for that environment
+(``models/lewm/<env>.pt``, trained here; provenance in ``<env>.md`` beside it).
+``--wm-checkpoint`` also takes a stable-worldmodel folder (``weights.pt`` + ``config.json``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pytest_wmrobust.wm import CheckpointError
+
+HERE = Path(__file__).parent
+
+
+def shipped_checkpoint(env: str) -> Path:
+    """Where the shipped weights for ``env`` live."""
+    return HERE / f"{env}.pt"
+
+
+def load(env: str, checkpoint: Path | None = None, device: str = "cpu"):  # noqa: ANN201 - LeWM, imported lazily
+    """The LeWM for ``env``: shipped weights, a checkpoint file of ours, or a stable-worldmodel folder."""
+    from .checkpoint import load_checkpoint
+
+    path = checkpoint if checkpoint is not None else shipped_checkpoint(env)
+    if checkpoint is None and not path.exists():
+        shipped = sorted(p.stem for p in HERE.glob("*.pt"))
+        raise CheckpointError(f"no shipped lewm weights for env {env!r} ({path} missing); shipped: {shipped or 'none'}")
+    return load_checkpoint(path, device)

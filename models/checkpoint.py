@@ -1,0 +1,76 @@
+"""Reading and writing the shipped models' checkpoints, with errors that say what does not fit.
+
+Format: a ``torch.save`` dict with ``format`` (e.g. "pytest-wmrobust/dinowm"),
+``version``, ``config`` (every shape), ``state_dict``, ``norms`` and
+``provenance``; loaded with ``weights_only=True`` (no code runs on load).
+A model stored this way has ``cfg`` (a dataclass), ``NORMS`` (its buffer names)
+and is built as ``Model(cfg, norms)``.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from pytest_wmrobust.atomic import write_bytes_atomic
+from pytest_wmrobust.wm import CheckpointError, file_digest
+
+VERSION = 1
+
+
+def save_checkpoint(model: nn.Module, path: Path, provenance: dict, fmt: str) -> Path:
+    """Write ``model`` (config, weights, normalisation, provenance) atomically to ``path``."""
+    norms = {k: getattr(model, k).detach().cpu().clone() for k in model.NORMS}
+    state = {k: v for k, v in model.state_dict().items() if k not in norms}
+    blob = {"format": fmt, "version": VERSION, "config": model.cfg.to_dict(), "state_dict": state,
+            "norms": norms, "provenance": provenance}
+    buf = io.BytesIO()
+    torch.save(blob, buf)
+    return write_bytes_atomic(path, buf.getvalue())
+
+
+def read_blob(path: Path, device: str = "cpu") -> Any:
+    """``torch.load(weights_only=True)`` of ``path``, or ``CheckpointError`` naming the file."""
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    try:
+        return torch.load(path, map_location=device, weights_only=True)
+    except Exception as err:  # torch raises many types for a damaged file
+        raise CheckpointError(f"{path}: not a readable torch checkpoint ({type(err).__name__}: {err})") from None
+
+
+def check_state_dict(path: Path, model: nn.Module, found: dict[str, torch.Tensor], skip: tuple[str, ...] = ()) -> None:
+    """``CheckpointError`` listing missing, unexpected and mis-shaped weights of ``found`` against ``model``."""
+    expected = {k: tuple(v.shape) for k, v in model.state_dict().items() if k not in skip}
+    shapes = {k: tuple(v.shape) for k, v in found.items()}
+    if expected == shapes:
+        return
+    missing, extra = sorted(expected.keys() - shapes.keys()), sorted(shapes.keys() - expected.keys())
+    wrong = [f"{k}: expected {expected[k]}, found {shapes[k]}" for k in sorted(expected.keys() & shapes.keys())
+             if expected[k] != shapes[k]]
+    raise CheckpointError(f"{path}: weights do not fit the {type(model).__name__} architecture {model.cfg}; "
+                          f"missing {missing[:5]}, unexpected {extra[:5]}, shape mismatches {wrong[:5]}")
+
+
+def load_checkpoint(path: Path, fmt: str, config_cls: type, model_cls: type, device: str = "cpu") -> Any:
+    """The model stored at ``path`` in format ``fmt``; ``CheckpointError`` naming the file and the mismatch."""
+    blob = read_blob(path, device)
+    if not isinstance(blob, dict) or blob.get("format") != fmt:
+        found = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
+        raise CheckpointError(f"{path}: expected a {fmt!r} checkpoint, found format {found!r}")
+    if blob.get("version") != VERSION:
+        raise CheckpointError(f"{path}: checkpoint version {blob.get('version')}, this package reads {VERSION}")
+    try:
+        cfg = config_cls(**blob["config"])
+    except TypeError as err:
+        raise CheckpointError(f"{path}: config does not describe a {model_cls.__name__} ({err})") from None
+    model = model_cls(cfg, {k: v.cpu().numpy() for k, v in blob["norms"].items()}).to(device)
+    check_state_dict(path, model, blob["state_dict"], skip=model_cls.NORMS)
+    model.load_state_dict(blob["state_dict"], strict=False)
+    model.provenance = blob.get("provenance", {})
+    model.digest = file_digest(path)
+    return model.eval()

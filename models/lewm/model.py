@@ -1,0 +1,53 @@
+"""LeWM: the planner-facing wrapper (resize, normalise, encode, roll out, cost) around the networks."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from ..actions import NormalisedActions
+from ..pixels import check_frames, to_images
+from ..rollout import slide
+from .architecture import Encoder, LeWMConfig, Predictor
+
+
+class LeWM(NormalisedActions, nn.Module):
+    """LeWM world model implementing :class:`pytest_wmrobust.wm.WorldModel` (pixels only, no proprioception)."""
+
+    name = "lewm"
+    NORMS = ("action_mean", "action_std")
+
+    def __init__(self, cfg: LeWMConfig, norms: dict[str, np.ndarray] | None = None):
+        super().__init__()
+        self.cfg = cfg
+        self.encoder = Encoder(cfg)
+        self.predictor = Predictor(cfg)
+        self.history, self.frameskip = cfg.history, cfg.frameskip
+        self.env_action_dim = cfg.action_dim // cfg.frameskip
+        self.digest = "untrained"
+        norms = norms or {}
+        self.register_buffer("action_mean", torch.as_tensor(norms.get("action_mean", np.zeros(cfg.action_dim)), dtype=torch.float32))
+        self.register_buffer("action_std", torch.as_tensor(norms.get("action_std", np.ones(cfg.action_dim)), dtype=torch.float32))
+
+    def embed(self, frames: np.ndarray) -> torch.Tensor:
+        """uint8 (B, T, h, w, 3) -> (B, T, D), with gradients (training)."""
+        b, t = frames.shape[:2]
+        return self.encoder(to_images(frames, self.cfg.image_size, self.action_mean.device)).reshape(b, t, -1)
+
+    # -- the WorldModel interface ------------------------------------------------------------
+    @torch.no_grad()
+    def encode(self, frames: np.ndarray, proprio: np.ndarray | None = None) -> torch.Tensor:
+        """Frames (B, T, h, w, 3) uint8 -> embeddings (B, T, D); ``proprio`` is accepted and unused (LeWM sees pixels)."""
+        return self.embed(check_frames(self.name, frames))
+
+    @torch.no_grad()
+    def rollout(self, context: torch.Tensor, past_actions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return self.unroll(context, past_actions, actions)
+
+    def unroll(self, context: torch.Tensor, past_actions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """``rollout`` with gradients (training)."""
+        return slide(lambda window, acts: self.predictor(window, acts)[:, -1], context, past_actions, actions)
+
+    def distance(self, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+        return (a - b).pow(2).mean(-1)

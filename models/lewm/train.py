@@ -1,0 +1,137 @@
+"""Train the embedded LeWM end to end on collected data: encoder, projector and predictor together.
+
+    python -m pytest_wmrobust.models.lewm.train fit    --data data/cube --run runs/lewm-cube
+    python -m pytest_wmrobust.models.lewm.train export --data data/cube --run runs/lewm-cube --out models/lewm/cube.pt
+
+Loss, as LeWM's: next-embedding MSE over a 3-frame history (teacher forced) +
+``sigreg_weight`` x SIGReg of the batch's embeddings. Added here (as for the
+shipped DINO-WM): an open-loop term over ``--rollout`` steps, since the planner
+rolls out 5. The state resumes from ``fit.pt``; validation loss goes to log.jsonl.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from pytest_wmrobust.data import Dataset
+from pytest_wmrobust.progress import Progress
+from pytest_wmrobust.training import Run, Windows, normalisation, provenance, write_provenance
+
+from .checkpoint import save_checkpoint
+from .architecture import LeWMConfig, sigreg
+from .model import LeWM
+
+
+
+
+def losses(model: LeWM, frames: np.ndarray, actions: torch.Tensor, rollout: int,
+           generator: torch.Generator) -> dict[str, torch.Tensor]:
+    """Prediction, open-loop and SIGReg terms for windows of frames (B, K, s, s, 3) and action blocks (B, K-1, A)."""
+    h, cfg = model.history, model.cfg
+    emb = model.embed(frames)
+    pred = model.predictor(emb[:, :h], actions[:, :h])
+    out = {"prediction": F.mse_loss(pred, emb[:, 1 : h + 1]),
+           "sigreg": sigreg(emb.flatten(0, 1), cfg.sigreg_directions, generator)}
+    if rollout:
+        ahead = model.unroll(emb[:, :h], actions[:, : h - 1], actions[:, h - 1 : h - 1 + rollout])
+        out["open_loop"] = F.mse_loss(ahead, emb[:, h : h + rollout])
+    out["total"] = out["prediction"] + out.get("open_loop", 0.0) + cfg.sigreg_weight * out["sigreg"]
+    return out
+
+
+def fit(data: Dataset, run: Run, cfg: LeWMConfig, steps: int, batch: int, lr: float, rollout: int) -> None:
+    train_names, val_names = data.split()
+    train_eps, val_eps = data.load(train_names), data.load(val_names)
+    norms = normalisation(train_eps, cfg.frameskip)
+    norms = {k: norms[k] for k in LeWM.NORMS}
+    k = cfg.history + max(1, rollout)
+    train, val = Windows(train_eps, k, cfg.frameskip), Windows(val_eps, k, cfg.frameskip)
+    model = LeWM(cfg, norms)
+    mean, std = model.action_mean, model.action_std
+    _, val_frames, _, val_actions = val.batch(np.random.default_rng(0), 256)
+    val_actions = (torch.from_numpy(val_actions) - mean) / std
+    opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=lr, weight_decay=0.05)
+    state = run.load("fit")
+    step = 0
+    if state:
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["opt"])
+        step = state["step"]
+    sched = lambda s: float(lr * min(1.0, (s + 1) / 300) * 0.5 * (1 + np.cos(np.pi * s / steps)))  # noqa: E731
+    with Progress(steps, "steps", "lewm (end to end)", done=step) as bar:
+        while step < steps:
+            for g in opt.param_groups:
+                g["lr"] = sched(step)
+            model.train()
+            _, frames, _, actions = train.batch(np.random.default_rng([3, step]), batch)
+            terms = losses(model, frames, (torch.from_numpy(actions) - mean) / std, rollout,
+                           torch.Generator().manual_seed(step))
+            opt.zero_grad()
+            terms["total"].backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+            opt.step()
+            step += 1
+            if step % 250 == 0 or step == steps:
+                model.eval()
+                with torch.no_grad():
+                    v = losses(model, val_frames, val_actions, rollout, torch.Generator().manual_seed(0))
+                    emb = model.embed(val_frames)
+                    copy = float(F.mse_loss(emb[:, cfg.history - 1], emb[:, cfg.history]))
+                run.log("fit", step=step, train_loss=terms["total"].item(),
+                        **{f"val_{name}": float(t) for name, t in v.items()}, copy_last_baseline=copy)
+                run.save("fit", {"model": model.state_dict(), "opt": opt.state_dict(), "step": step, "rollout": rollout,
+                                 "config": cfg.to_dict()})
+            bar.update(1, extra=f"loss {terms['total'].item():.4f}")
+
+
+def export(data: Dataset, run: Run, cfg: LeWMConfig, out: Path, argv: list[str], evaluation: Path | None) -> None:
+    state = run.load("fit")
+    if state is None:
+        raise SystemExit(f"{run.root}: nothing trained yet (no fit.pt)")
+    model = LeWM(LeWMConfig(**state["config"]))
+    model.load_state_dict(state["model"])
+    last = run.history("fit")[-1]
+    record = provenance(data, [
+        f"python -m pytest_wmrobust.models.lewm.train fit --data {data.root} --run {run.root} --steps {state['step']} "
+        f"--rollout {state['rollout']}",
+        "python -m pytest_wmrobust.models.lewm.train " + " ".join(argv),
+    ], evaluation, steps=state["step"], val_prediction_loss=last["val_prediction"], val_sigreg=last["val_sigreg"],
+        val_open_loop_loss=last.get("val_open_loop"), copy_last_baseline=last["copy_last_baseline"])
+    save_checkpoint(model, out, record)
+    write_provenance(out, record)
+    print(json.dumps(record, indent=1))
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m pytest_wmrobust.models.lewm.train", description=__doc__.splitlines()[0])
+    parser.add_argument("stage", choices=("fit", "export"))
+    parser.add_argument("--data", type=Path, required=True)
+    parser.add_argument("--run", type=Path, required=True)
+    parser.add_argument("--steps", type=int, default=4000)
+    parser.add_argument("--batch", type=int, default=32)
+    parser.add_argument("--lr", type=float, default=1e-3)
+    parser.add_argument("--rollout", type=int, default=2, help="open-loop steps in the loss (0 = teacher forcing only)")
+    parser.add_argument("--out", type=Path, help="export: checkpoint file to write")
+    parser.add_argument("--eval", type=Path, default=None, help="export: clean-success JSON from closed_loop --out")
+    parser.add_argument("--threads", type=int, default=None)
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    data, run = Dataset(args.data), Run(args.run)
+    if args.stage == "fit":
+        fit(data, run, LeWMConfig(), args.steps, args.batch, args.lr, args.rollout)
+    else:
+        if args.out is None:
+            parser.error("export needs --out")
+        export(data, run, LeWMConfig(), args.out, argv if argv is not None else sys.argv[1:], args.eval)
+
+
+if __name__ == "__main__":
+    main()
