@@ -89,16 +89,28 @@ class Agent:
     def context(self, window: Window) -> torch.Tensor:
         return self.model.encode(window.frames[None], None if window.proprio is None else window.proprio[None])
 
-    def run(self, task: Task, taskset: TaskSet, condition: Condition | None, run_seed: int) -> Episode:
-        """Run ``task`` closed loop under ``condition`` (None = clean)."""
-        env, model = self.env, self.model
-        stream = SensingStream(condition, seed=run_seed, history=model.history, frameskip=model.frameskip,
+    def start(self, task: Task, condition: Condition | None, run_seed: int) -> tuple[SensingStream, list[np.ndarray]]:
+        """The sensing stream filled with the re-rendered pre-roll, and the action log, at the task's start state."""
+        stream = SensingStream(condition, seed=run_seed, history=self.model.history, frameskip=self.model.frameskip,
                                task_id=task.id)
         for state in task.preroll_states:
             stream.push(*self.render(state))
-        log = [np.asarray(a, np.float32) for a in task.preroll_actions]
+        self.env.reset_to(task.start_state)
+        return stream, [np.asarray(a, np.float32) for a in task.preroll_actions]
+
+    def first_call(self, task: Task, condition: Condition | None, run_seed: int, goal: torch.Tensor) -> FirstCall:
+        """The first planning call alone (no closed loop): what Stages 1-3 need, for fuzzing and breaking points."""
+        stream, log = self.start(task, condition, run_seed)
+        window = stream.window()
+        past = self.past_actions(window, log)
+        seed = planning_seed(run_seed, task, 0)
+        return FirstCall(window, stream.clean_window(), past, self.planner.plan(self.context(window), past, goal, seed), seed)
+
+    def run(self, task: Task, taskset: TaskSet, condition: Condition | None, run_seed: int) -> Episode:
+        """Run ``task`` closed loop under ``condition`` (None = clean)."""
+        env, model = self.env, self.model
         goal = self.goal(task)
-        env.reset_to(task.start_state)
+        stream, log = self.start(task, condition, run_seed)
         name = condition.name if condition is not None else "clean"
         ep = Episode(task.id, name, False, None, float("nan"), 0, 0)
         execute = self.planner.settings.execute

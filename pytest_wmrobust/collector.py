@@ -20,6 +20,7 @@ class Collector:
         self.state: RunState = config.stash[RUN.state]
         self.results: dict[str, dict] = {}
         self.checks: list[dict] = []
+        self.findings: dict[str, list[dict]] = {}  # fuzz failures, directional reversals, breaking points
         self.run: dict = {}
         self.clean = {"computed": 0, "reused": 0}
         self._sent: set[str] = set()
@@ -41,6 +42,10 @@ class Collector:
                 self._sent.add(condition)
                 payload["result"] = session.results[condition].to_dict()
                 payload["run"] = session.run_fields() | {"d_step": session.d_step}
+        findings = item.stash.get(RUN.findings, None)
+        if findings:
+            payload["findings"] = findings
+            payload["run"] = self.state.session.run_fields() | {"d_step": self.state.session.d_step}
         if payload:
             report.wmrobust = payload
         return report
@@ -49,9 +54,13 @@ class Collector:
         payload = getattr(report, "wmrobust", None)
         if not payload or self.is_worker:
             return
-        self.checks.append(payload["check"])
+        if "check" in payload:
+            self.checks.append(payload["check"])
         if "result" in payload:
             self.results[payload["check"]["condition"]] = payload["result"]
+        for section, finding in payload.get("findings", []):
+            self.findings.setdefault(section, []).append(finding)
+        if "run" in payload:
             self.run = payload["run"]
 
     @pytest.hookimpl(wrapper=True)
@@ -84,7 +93,7 @@ class Collector:
             return
         for key in self.clean:
             self.clean[key] += counts[key]
-        if self.state.settings.report is not None and self.results:
+        if self.state.settings.report is not None and self.has_results:
             from .report import build_report, write_reports
 
             write_reports(build_report(self), self.state.settings.report)
@@ -101,7 +110,7 @@ class Collector:
                 self.clean[key] += counts[key]
 
     def pytest_terminal_summary(self, terminalreporter) -> None:  # noqa: ANN001
-        if self.is_worker or not self.results:
+        if self.is_worker or not self.has_results:
             return
         from .report import build_report, terminal_table
 
@@ -113,6 +122,10 @@ class Collector:
             regressed = any(c.regressed for c in self.comparisons) or self.gate_error
             terminalreporter.write_sep("=", "wmrobust: release gate", red=bool(regressed), green=not regressed)
             terminalreporter.write_line(self.gate_error or table(self.comparisons, self.state.settings.compare))
+
+    @property
+    def has_results(self) -> bool:
+        return bool(self.results or self.findings)
 
     def _own_clean_counts(self) -> dict:
         session = self.state.__dict__.get("session")  # only if this process built one

@@ -105,6 +105,11 @@ OPTIONS: tuple[Option, ...] = (
            "GPU N (mod the GPU count)", str, default="cpu", metavar="DEV"),
     Option("--wm-threads", "wm_threads", "torch threads per process (default 1; xdist workers each get their own)",
            _positive_int("--wm-threads"), default="1", metavar="N"),
+    Option("--wm-fuzz-profile", "wm_fuzz_profile", "fuzzing effort: quick (CI: derandomized, 10 examples, 30 "
+           "evaluations per test, default) or thorough (200 examples, example database in the cache)",
+           _choice("fuzz profile", ("quick", "thorough")), default="quick", metavar="NAME"),
+    Option("--wm-frontier-steps", "wm_frontier_steps", "bisection steps of a breaking-point search: the point is found "
+           "to 2**-N of the searched range (default 5)", _positive_int("--wm-frontier-steps"), default="5", metavar="N"),
     Option("--wm-report", "wm_report", "write report.json, report.md and report.html into DIR", str, metavar="DIR"),
     Option("--wm-cache", "wm_cache", "cache folder for clean runs (default .wmrobust-cache in the rootdir)", str,
            metavar="DIR"),

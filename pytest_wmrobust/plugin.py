@@ -23,9 +23,9 @@ def pytest_configure(config: pytest.Config) -> None:
     settings = RunSettings.from_config(config)
     if settings is None:
         return
-    from . import thresholds
+    from . import fuzz_profiles, thresholds
     from .collector import Collector
-    from .fixtures import conditions, run
+    from .fixtures import conditions, frontier, fuzz, run
     from .run_state import RUN, RunState
 
     try:
@@ -37,6 +37,9 @@ def pytest_configure(config: pytest.Config) -> None:
     config.stash[RUN.state] = RunState(settings, table, gate)
     config.pluginmanager.register(conditions, "wmrobust-conditions")
     config.pluginmanager.register(run, "wmrobust-run")
+    config.pluginmanager.register(fuzz, "wmrobust-fuzz")
+    config.pluginmanager.register(frontier, "wmrobust-frontier")
+    fuzz_profiles.register(settings.fuzz_profile, settings.cache)
     config.pluginmanager.register(Collector(config), "wmrobust-collector")
     # A condition's stage tests share one computation: keep them on one worker (xdist's loadgroup).
     # Workers re-parse the command line, so the controller tells them through workerinput.

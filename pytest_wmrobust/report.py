@@ -15,7 +15,7 @@ import json
 from importlib import metadata
 from pathlib import Path
 
-from .atomic import write_text_atomic
+from .atomic import write_bytes_atomic, write_text_atomic
 from .registry import CONDITIONS
 
 SCHEMA = "pytest-wmrobust/report"
@@ -49,11 +49,19 @@ def build_report(collector) -> dict:  # noqa: ANN001 - collector.Collector
         "clean_runs": dict(collector.clean),
         "conditions": {c: collector.results[c] for c in ordered},
         "checks": sorted(collector.checks, key=lambda c: c["test"]),
+        "fuzz": sorted(collector.findings.get("fuzz", []), key=lambda f: f["test"]),
+        "directional": sorted(collector.findings.get("directional", []), key=lambda f: f["test"]),
+        "frontier": _frontier_order(collector.findings.get("frontier", [])),
         "gate": None if state.gate is None else {
             "baseline": str(settings.compare), "error": collector.gate_error,
             "comparisons": [{"condition": c.condition, "rule": str(c.rule), "baseline": c.baseline, "current": c.current,
                              "regressed": c.regressed} for c in collector.comparisons]},
     }
+
+
+def _frontier_order(found: list[dict]) -> list[dict]:
+    stages = ("representation", "prediction", "planning")
+    return sorted(found, key=lambda f: (CONDITIONS.index(f["condition"]), stages.index(f["stage"])))
 
 
 def _failed(report: dict) -> dict[str, list[str]]:
@@ -84,10 +92,14 @@ HEADER = ["condition", "S1 D_repr", "S2 D5/Dctx", "S3 med.rank", "worst", "same-
 
 
 def terminal_table(report: dict) -> str:
-    table = [HEADER, *rows(report)]
-    widths = [max(len(r[i]) for r in table) for i in range(len(HEADER))]
-    lines = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths)).rstrip() for r in table]
-    lines.insert(1, "  ".join("-" * w for w in widths))
+    """Everything the run measured, as plain text: stage table, fuzz failures, breaking points."""
+    lines: list[str] = []
+    if report["conditions"]:
+        table = [HEADER, *rows(report)]
+        widths = [max(len(r[i]) for r in table) for i in range(len(HEADER))]
+        lines += ["  ".join(cell.ljust(w) for cell, w in zip(r, widths)).rstrip() for r in table]
+        lines.insert(1, "  ".join("-" * w for w in widths))
+    lines += _findings_text(report)
     clean = report["clean_runs"]
     lines.append(f"model {report['model']['spec']} ({(report['model']['digest'] or '')[:12]}), env {report['env']}, "
                  f"seed {report['seed']}, planner {report['planner']}, d_step {report['d_step']:.4g}; "
@@ -95,18 +107,90 @@ def terminal_table(report: dict) -> str:
     return "\n".join(lines)
 
 
+def _fmt(x: object) -> str:
+    return "-" if x is None else f"{x:.3g}" if isinstance(x, float) else str(x)
+
+
+def _params(params: dict) -> str:
+    return ", ".join(f"{k}={_fmt(v)}" for k, v in params.items())
+
+
+FRONTIER_HEADER = ["condition", "stage", "metric < or >= threshold", "breaks at", "last pass", "+/-", "paper", "margin",
+                   "evals"]
+
+
+def frontier_rows(report: dict) -> list[list[str]]:
+    out = []
+    for f in report["frontier"]:
+        rule = f"{f['metric']} {'>=' if f['stage'] == 'planning' else '<'} {f['threshold']:g}"
+        breaks = "never" if f["breaking_value"] is None else f"{f['param']}={_fmt(f['breaking_value'])}"
+        out.append([f["condition"], f["stage"], rule, breaks, _fmt(f["last_pass_value"]), _fmt(f["precision"]),
+                    _fmt(f["reference_value"]), "ok" if f["beyond_reference"] else "NONE", str(f["evaluations"])])
+    return out
+
+
+def _findings_text(report: dict) -> list[str]:
+    lines = []
+    if report["fuzz"]:
+        lines.append(f"fuzz: {len(report['fuzz'])} stage check(s) failed; smallest failing parameters found:")
+        for f in report["fuzz"]:
+            failed = "; ".join(f"{s} {v['metric']} = {v['value']:.3g} (threshold {v['threshold']:g})"
+                               for s, v in f["failed"].items())
+            lines.append(f"  {f['condition']}({_params(f['params'])}) on {f['task_id']}: {failed}")
+    if report["directional"]:
+        lines.append(f"directional: {len(report['directional'])} reversal(s), a more severe setting shifted less:")
+        for d in report["directional"]:
+            lines.append(f"  {d['condition']} task {d['task']}: D_repr {d['d_repr_milder']:.3g} at "
+                         f"{_params(d['milder'])} -> {d['d_repr_harsher']:.3g} at {_params(d['harsher'])}")
+    if report["frontier"]:
+        table = [FRONTIER_HEADER, *frontier_rows(report)]
+        widths = [max(len(r[i]) for r in table) for i in range(len(FRONTIER_HEADER))]
+        lines.append("breaking points (mildest failing setting per stage; margin: beyond the paper's setting):")
+        lines += ["  " + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in table]
+    return lines
+
+
 def markdown(report: dict) -> str:
     lines = [f"# wmrobust report: {report['model']['spec']} on {report['env']}", "",
              f"Created {report['created']}; model digest `{report['model']['digest']}`; task set "
              f"`{(report['taskset']['version'] or '')[:16]}`; seed {report['seed']}; planner {report['planner']}; "
-             f"thresholds from {report['thresholds']['source']}.", "",
-             "| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows(report)]
-    lines += ["", f"Clean runs computed {report['clean_runs']['computed']}, reused {report['clean_runs']['reused']}.",
-              "", "## Checks", "", "| test | metric | value | threshold | result |", "|---|---|---|---|---|"]
-    lines += [f"| `{c['test'].split('::')[-1]}` | {c['metric']} | {c['value']:.4g} | {c['threshold']:g} | "
-              f"{'pass' if c['passed'] else '**FAIL**'} |" for c in report["checks"]]
+             f"thresholds from {report['thresholds']['source']}.", ""]
+    if report["conditions"]:
+        lines += ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
+        lines += ["| " + " | ".join(r) + " |" for r in rows(report)]
+        lines += ["", f"Clean runs computed {report['clean_runs']['computed']}, reused {report['clean_runs']['reused']}.",
+                  ""]
+    if report["fuzz"] or report["directional"]:
+        lines += ["## Fuzzing", "", "| test | condition | parameters | task | failed stage checks |", "|---|---|---|---|---|"]
+        lines += [f"| `{f['test'].split('::')[-1]}` | {f['condition']} | {_params(f['params'])} | {f['task_id']} | "
+                  + "; ".join(f"{s}: {v['metric']} = {v['value']:.3g} vs {v['threshold']:g}" for s, v in f["failed"].items())
+                  + " |" for f in report["fuzz"]]
+        lines += [f"| `{d['test'].split('::')[-1]}` | {d['condition']} | {_params(d['milder'])} -> {_params(d['harsher'])}"
+                  f" | {d['task']} | directional: D_repr {d['d_repr_milder']:.3g} -> {d['d_repr_harsher']:.3g} |"
+                  for d in report["directional"]]
+        lines.append("")
+    if report["frontier"]:
+        lines += ["## Breaking points", "", "| " + " | ".join(FRONTIER_HEADER) + " |", "|" + "---|" * len(FRONTIER_HEADER)]
+        lines += ["| " + " | ".join(r) + " |" for r in frontier_rows(report)]
+        lines += ["", "Plots: `frontier-<condition>.png` beside this file.", ""]
+    if report["checks"]:
+        lines += ["## Checks", "", "| test | metric | value | threshold | result |", "|---|---|---|---|---|"]
+        lines += [f"| `{c['test'].split('::')[-1]}` | {c['metric']} | {c['value']:.4g} | {c['threshold']:g} | "
+                  f"{'pass' if c['passed'] else '**FAIL**'} |" for c in report["checks"]]
     return "\n".join(lines) + "\n"
+
+
+def frontier_figures(report: dict) -> dict[str, bytes]:
+    """One PNG per condition with breaking points: metric against severity per stage."""
+    from dataclasses import fields
+
+    from .frontier import Frontier, figure
+
+    names = {f.name for f in fields(Frontier)}
+    by_condition: dict[str, dict] = {}
+    for f in report["frontier"]:
+        by_condition.setdefault(f["condition"], {})[f["stage"]] = Frontier(**{k: v for k, v in f.items() if k in names})
+    return {name: figure(found) for name, found in by_condition.items()}
 
 
 def figure_png(report: dict) -> bytes:
@@ -139,22 +223,31 @@ def figure_png(report: dict) -> bytes:
     return buf.getvalue()
 
 
-def html(report: dict) -> str:
-    image = base64.b64encode(figure_png(report)).decode()
-    table = "".join("<tr>" + "".join(f"<td>{html_lib.escape(c)}</td>" for c in r) + "</tr>" for r in rows(report))
-    head = "".join(f"<th>{html_lib.escape(h)}</th>" for h in HEADER)
+def html(report: dict, frontier_pngs: dict[str, bytes] | None = None) -> str:
+    def img(png: bytes, alt: str) -> str:
+        return f"<img alt='{alt}' src='data:image/png;base64,{base64.b64encode(png).decode()}' style='max-width:100%'>"
+
+    body = []
+    if report["conditions"]:
+        table = "".join("<tr>" + "".join(f"<td>{html_lib.escape(c)}</td>" for c in r) + "</tr>" for r in rows(report))
+        head = "".join(f"<th>{html_lib.escape(h)}</th>" for h in HEADER)
+        body += [img(figure_png(report), "stage-wise figure"), f"<table><tr>{head}</tr>{table}</table>"]
+    for name, png in (frontier_pngs if frontier_pngs is not None else frontier_figures(report)).items():
+        body.append(f"<h2>Breaking points: {html_lib.escape(name)}</h2>" + img(png, f"breaking points of {name}"))
     return (f"<!doctype html><html><head><meta charset='utf-8'><title>wmrobust report</title><style>"
             f"body{{font-family:sans-serif;margin:2em}}td,th{{padding:3px 8px;border-bottom:1px solid #ddd;"
             f"text-align:left}}</style></head><body><h1>wmrobust: {html_lib.escape(report['model']['spec'])} on "
             f"{html_lib.escape(report['env'])}</h1><p>{html_lib.escape(report['created'])}, seed {report['seed']}, "
-            f"planner {html_lib.escape(str(report['planner']))}</p><img alt='stage-wise figure' "
-            f"src='data:image/png;base64,{image}' style='max-width:100%'><table><tr>{head}</tr>{table}</table>"
+            f"planner {html_lib.escape(str(report['planner']))}</p>{''.join(body)}"
             f"<pre>{html_lib.escape(markdown(report))}</pre></body></html>")
 
 
 def write_reports(report: dict, folder: Path) -> None:
-    """``report.json``, ``report.md`` and ``report.html`` in ``folder``, each written atomically."""
+    """``report.json``, ``report.md``, ``report.html`` (and breaking-point plots) in ``folder``, each atomically."""
     folder.mkdir(parents=True, exist_ok=True)
+    pngs = frontier_figures(report)
+    for name, png in pngs.items():
+        write_bytes_atomic(folder / f"frontier-{name}.png", png)
     write_text_atomic(folder / "report.json", json.dumps(report, indent=1, sort_keys=False, allow_nan=True))
     write_text_atomic(folder / "report.md", markdown(report))
-    write_text_atomic(folder / "report.html", html(report))
+    write_text_atomic(folder / "report.html", html(report, pngs))

@@ -29,6 +29,7 @@ class RunState:
 class _Keys:
     state = pytest.StashKey[RunState]()
     checks = pytest.StashKey[dict]()
+    findings = pytest.StashKey[list]()  # (section, payload) pairs for the report: fuzz failures, breaking points
 
 
 RUN = _Keys()

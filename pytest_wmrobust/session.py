@@ -49,6 +49,8 @@ class WmSession:
         self.settings = settings
         self.cache_dir = cache_dir
         self.results: dict[str, ConditionResult] = {}
+        self._goals: dict[str, object] = {}
+        self.frontiers: dict[str, dict] = {}
 
     @cached_property
     def env(self):  # noqa: ANN201 - envs.ManipEnv
@@ -99,6 +101,33 @@ class WmSession:
                 "taskset_version": self.taskset.version, "seed": self.settings.seed,
                 "planner": self.agent.planner.settings.to_dict()}
 
+    @cached_property
+    def probe(self):  # noqa: ANN201 - probe.Probe
+        """First-call Stages 1-3 for any parameters, memoised (fuzzing and breaking points)."""
+        from .probe import Probe
+
+        return Probe(self)
+
+    def frontier(self, name: str, threshold) -> dict:  # noqa: ANN001 - threshold: key -> float
+        """Breaking points of condition ``name`` per internal stage, on the run's tasks (searched on first request)."""
+        if name not in self.frontiers:
+            from . import frontier
+            from .probe import stage_checks
+            from .severity import SEVERITIES
+
+            probe = self.probe
+            probe.allow(None)
+            self.frontiers[name] = frontier.search(
+                SEVERITIES[name], lambda params: stage_checks(probe.aggregate(name, params), threshold),
+                self.settings.frontier_steps)
+        return self.frontiers[name]
+
+    def goal(self, task):  # noqa: ANN001, ANN201 - tasks.Task -> torch.Tensor
+        """The goal latent of ``task`` (always clean), encoded once per process."""
+        if task.id not in self._goals:
+            self._goals[task.id] = self.agent.goal(task)
+        return self._goals[task.id]
+
     def clean_episode(self, task) -> dict:  # noqa: ANN001 - tasks.Task
         fields = self.run_fields() | {"task": task.id}
         return self.clean_cache.get(
@@ -117,7 +146,7 @@ class WmSession:
         for task in self.tasks:
             clean = Episode(**self.clean_episode(task))
             degraded = agent.run(task, self.taskset, cond, self.settings.seed)
-            s = stages.internal_stages(agent, degraded, agent.goal(task), self.d_step)
+            s = stages.internal_stages(agent, degraded.first_call, self.goal(task), self.d_step)
             internal.append(s)
             clean_eps.append(clean)
             deg_eps.append(degraded)

@@ -24,6 +24,8 @@ class RunSettings:
     checkpoint: str | None = None
     device: str = "cpu"
     threads: int = 1
+    fuzz_profile: str = "quick"
+    frontier_steps: int = 5
     report: Path | None = None
     cache: Path | None = None
     compare: Path | None = None
@@ -44,7 +46,8 @@ class RunSettings:
         return cls(
             wm=v["wm"], suite=v["suite"], seed=v["wm_seed"], env=v["wm_env"], tasks=v["wm_tasks"],
             conditions=v["wm_conditions"] or (), profile=v["wm_profile"], checkpoint=v["wm_checkpoint"],
-            device=v["wm_device"], threads=v["wm_threads"],
+            device=v["wm_device"], threads=v["wm_threads"], fuzz_profile=v["wm_fuzz_profile"],
+            frontier_steps=v["wm_frontier_steps"],
             report=None if v["wm_report"] is None else here / v["wm_report"],
             cache=here / v["wm_cache"] if v["wm_cache"] else Path(config.rootpath) / ".wmrobust-cache",
             compare=None if v["wm_compare"] is None else here / v["wm_compare"], compare_fail=v["wm_compare_fail"],

@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-from .closed_loop import Agent, Episode
+from .closed_loop import Agent, Episode, FirstCall
 from .stats import paired_outcomes
 
 LARGE_ERROR_MM = 40.0  # a terminal-error increase wider than one success tolerance
@@ -58,9 +58,9 @@ class InternalStages:
         return asdict(self)
 
 
-def internal_stages(agent: Agent, degraded: Episode, goal: torch.Tensor, d_step: float) -> InternalStages:
-    """Stages 1-3 from the degraded episode's first planning call."""
-    model, planner, call = agent.model, agent.planner, degraded.first_call
+def internal_stages(agent: Agent, call: FirstCall, goal: torch.Tensor, d_step: float) -> InternalStages:
+    """Stages 1-3 from the degraded run's first planning call."""
+    model, planner = agent.model, agent.planner
     clean_ctx, deg_ctx = agent.context(call.clean_window), agent.context(call.window)
     d_context = window_distance(model, clean_ctx, deg_ctx)
     d_current = float(model.distance(clean_ctx[:, -1], deg_ctx[:, -1]).mean())
@@ -82,7 +82,11 @@ def internal_stages(agent: Agent, degraded: Episode, goal: torch.Tensor, d_step:
 def aggregate_internal(per_task: list[InternalStages]) -> dict:
     """Condition-level Stages 1-3: means of the distances, rank statistics, same-top count."""
     ranks = np.array([s.clean_winner_rank for s in per_task])
-    mean = lambda key: float(np.nanmean([getattr(s, key) for s in per_task]))  # noqa: E731
+
+    def mean(key: str) -> float:  # over the tasks where it is defined (a residual is nan when nothing shifted)
+        values = [v for v in (getattr(s, key) for s in per_task) if v == v]
+        return float(np.mean(values)) if values else float("nan")
+
     return {
         "d_repr": mean("d_repr"), "d0_current": mean("d0_current"), "d_context": mean("d_context"), "d5": mean("d5"),
         "residual": mean("residual"), "median_rank": float(np.median(ranks)), "worst_rank": int(ranks.max()),

@@ -6,8 +6,10 @@
 ... def test_my_encoder_is_stable(cond): ...
 
 Ranges come from the same parameter specifications that ``make`` validates
-against, so a drawn condition is always valid and shrinks toward the default's
-neighbourhood of the range (Hypothesis shrinks numbers toward the low end).
+against, so a drawn condition is always valid. Each parameter shrinks toward
+its neutral value (the identity for a severity parameter: gain 1, blur kernel
+1, frame-loss p 0), so a failing example shrinks to the mildest setting that
+still fails.
 """
 
 from __future__ import annotations
@@ -19,18 +21,36 @@ from hypothesis import strategies as st
 from . import degradations
 from .degradations import Condition, Param
 
+GRID = 1000  # resolution of real parameters: 1/1000 of their range
+
 
 def parameter(spec: Param) -> st.SearchStrategy[Any]:
-    """Values valid for one parameter specification."""
+    """Values valid for one parameter specification, shrinking toward ``spec.neutral``."""
     if spec.odd:
-        return st.integers(int(spec.low) // 2, int(spec.high) // 2).map(lambda k: 2 * k + 1)
+        return _toward(int(spec.neutral) // 2, int(spec.low) // 2, int(spec.high) // 2, st.integers).map(lambda k: 2 * k + 1)
     if spec.integer:
-        return st.integers(int(spec.low), int(spec.high))
-    return st.floats(float(spec.low), float(spec.high), allow_nan=False, allow_infinity=False)
+        return _toward(int(spec.neutral), int(spec.low), int(spec.high), st.integers)
+    return _toward(float(spec.neutral), float(spec.low), float(spec.high), _grid)
 
 
-def params(name: str, **fixed: Any) -> st.SearchStrategy[dict[str, Any]]:
-    """Parameter dicts for condition ``name``; keywords pin a parameter (a value or a strategy)."""
+def _grid(low: float, high: float) -> st.SearchStrategy[float]:
+    """Reals in [low, high] on a grid of ``GRID`` steps: integers shrink to the smallest that fails, floats would
+    shrink to the 'simplest' (1.0 before 0.7), so the mildest failing setting is found to 1/GRID of the range."""
+    return st.integers(0, GRID).map(lambda k: low + (high - low) * k / GRID)
+
+
+def _toward(neutral: Any, low: Any, high: Any, between: Any) -> st.SearchStrategy[Any]:
+    """Values in [low, high] drawn as a distance from ``neutral`` (Hypothesis shrinks distances toward 0)."""
+    up = between(0, high - neutral).map(lambda d: min(high, neutral + d))
+    down = between(0, neutral - low).map(lambda d: max(low, neutral - d))
+    return st.one_of(*[s for s, room in ((up, high > neutral), (down, neutral > low)) if room]) \
+        if high > low else st.just(neutral)
+
+
+def params(name: str, history: int = 3, **fixed: Any) -> st.SearchStrategy[dict[str, Any]]:
+    """Parameter dicts for condition ``name`` (windows of ``history``); keywords pin a parameter (value or strategy)."""
+    if name == "substitution_prior" and "position" not in fixed:
+        fixed["position"] = st.integers(1, max(1, history - 2))
     specs = {p.name: p for p in degradations.specs(name)}
     unknown = sorted(set(fixed) - set(specs))
     if unknown:
@@ -44,9 +64,7 @@ def params(name: str, **fixed: Any) -> st.SearchStrategy[dict[str, Any]]:
 
 def condition(name: str, history: int = 3, **fixed: Any) -> st.SearchStrategy[Condition]:
     """Conditions ``name`` with parameters drawn over their valid ranges (for windows of ``history``)."""
-    if name == "substitution_prior" and "position" not in fixed:
-        fixed["position"] = st.integers(1, max(1, history - 2))
-    return params(name, **fixed).map(lambda p: degradations.make(name, **p))
+    return params(name, history, **fixed).map(lambda p: degradations.make(name, **p))
 
 
 def conditions(family: str | None = None, history: int = 3) -> st.SearchStrategy[Condition]:

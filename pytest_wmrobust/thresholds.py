@@ -11,6 +11,12 @@ Read from ``[tool.wmrobust]`` in the run's ``pyproject.toml`` or from a
     same_top_min = 0.1                  # one model and condition
 
 Most specific wins: model+condition, model, condition, file-wide, shipped default.
+
+The same table keeps fuzzing failures as explicit examples, rerun first by
+``--suite=fuzz`` (each: a condition, a task number and parameters):
+
+    [tool.wmrobust.fuzz]
+    examples = [{condition = "low_light", task = 1, gain = 0.299}]
 """
 
 from __future__ import annotations
@@ -54,17 +60,24 @@ class Thresholds:
                 return float(table[key])
         return DEFAULTS[key]
 
+    @property
+    def examples(self) -> list[dict[str, Any]]:
+        """Kept fuzzing examples: ``{"condition": ..., "task": ..., **params}`` each."""
+        return list(self.table.get("fuzz", {}).get("examples", []))
+
     def resolved(self, conditions: list[str], model: str) -> dict[str, dict[str, float]]:
         """Every threshold for every condition (for the report)."""
         return {c: {k: self.get(k, c, model) for k in DEFAULTS} for c in conditions}
 
 
 def _check(table: dict, where: str, path: Path, level: str) -> None:
-    allowed = set(DEFAULTS) | ({"conditions"} if level != "condition" else set()) | ({"models"} if level == "file" else set())
+    allowed = set(DEFAULTS) | ({"conditions"} if level != "condition" else set()) | ({"models", "fuzz"} if level == "file" else set())
     for key, value in table.items():
         if key not in allowed:
             raise ThresholdError(f"{path}: unknown key {where}{key!r}; allowed here: {', '.join(sorted(allowed))}")
-        if key == "conditions":
+        if key == "fuzz":
+            _check_examples(value, f"{where}fuzz", path)
+        elif key == "conditions":
             from .degradations import CONDITIONS
 
             for name, sub in value.items():
@@ -80,6 +93,24 @@ def _check(table: dict, where: str, path: Path, level: str) -> None:
                 _check(sub, f"{where}models.{name}.", path, "model")
         elif isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ThresholdError(f"{path}: {where}{key} = {value!r} must be a number ({DOC[key]})")
+
+
+def _check_examples(table: Any, where: str, path: Path) -> None:
+    if not isinstance(table, dict) or set(table) - {"examples"}:
+        raise ThresholdError(f"{path}: {where} must be a table with one key, examples")
+    from . import degradations
+
+    for i, ex in enumerate(table.get("examples", [])):
+        at = f"{path}: {where}.examples[{i}]"
+        if not isinstance(ex, dict) or ex.get("condition") not in degradations.CONDITIONS:
+            raise ThresholdError(f"{at} needs condition = one of {', '.join(degradations.CONDITIONS)}, got {ex!r}")
+        task = ex.get("task")
+        if isinstance(task, bool) or not isinstance(task, int) or task < 0:
+            raise ThresholdError(f"{at}: task must be a task number (an integer >= 0), got {task!r}")
+        try:
+            degradations.make(ex["condition"], **{k: v for k, v in ex.items() if k not in ("condition", "task")})
+        except ValueError as err:
+            raise ThresholdError(f"{at}: {err}") from None
 
 
 def load(rootdir: Path) -> Thresholds:

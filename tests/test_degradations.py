@@ -215,3 +215,14 @@ def test_water_drop_changes_only_droplet_pixels_and_is_fixed_per_episode():
     assert np.array_equal(a, b)
     changed = (a != image).any(axis=2)
     assert not changed[~episode.mask].any() and changed[episode.mask].mean() > 0.5
+
+
+def test_parameters_shrink_toward_their_neutral_value():
+    """A failing draw shrinks to the mildest failing setting (the boundary), not to the most severe one."""
+    from hypothesis import find, settings
+
+    many = settings(max_examples=2000, database=None)
+    assert find(strategies.params("low_light"), lambda p: p["gain"] < 0.3, settings=many)["gain"] == pytest.approx(0.299)
+    assert find(strategies.params("overexposure"), lambda p: p["factor"] > 3.3, settings=many)["factor"] == pytest.approx(3.304)
+    assert find(strategies.params("motion_blur"), lambda p: p["kernel"] > 9, settings=many)["kernel"] == 11
+    assert find(strategies.params("delay_5"), lambda p: p["steps"] >= 4, settings=many)["steps"] == 4

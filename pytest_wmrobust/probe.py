@@ -1,0 +1,84 @@
+"""Stages 1-3 for any condition parameters on any task: the first planning call only, no closed loop.
+
+Fuzzing and breaking-point search evaluate many parameter settings; each
+costs one planning call per task (Stage 1 alone costs two encodings). Results
+are memoised by (condition, parameters, task), and a budget bounds how many
+new evaluations one search may spend (shrinking included).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import degradations, stages
+
+
+class BudgetExhausted(RuntimeError):
+    """The search has spent its evaluation budget; callers stop or discard the candidate."""
+
+
+def _key(name: str, params: dict[str, Any], task: int) -> tuple:
+    return name, tuple(sorted(params.items())), task
+
+
+class Probe:
+    """Memoised first-call stages of a :class:`~.session.WmSession`'s model and tasks."""
+
+    def __init__(self, session, budget: int | None = None):  # noqa: ANN001 - session.WmSession
+        self.session, self.budget = session, budget
+        self.evaluations = 0
+        self._internal: dict[tuple, stages.InternalStages] = {}
+        self._shift: dict[tuple, float] = {}
+
+    def allow(self, evaluations: int | None) -> None:
+        """Allow ``evaluations`` more new evaluations from now (None: no bound)."""
+        self.budget = None if evaluations is None else self.evaluations + evaluations
+
+    def _spend(self) -> None:
+        if self.budget is not None and self.evaluations >= self.budget:
+            raise BudgetExhausted(f"evaluation budget of {self.budget} spent")
+        self.evaluations += 1
+
+    def internal(self, name: str, params: dict[str, Any], task: int) -> stages.InternalStages:
+        """Stages 1-3 of condition ``name`` with ``params`` on the run's task number ``task``."""
+        key = _key(name, params, task)
+        if key not in self._internal:
+            self._spend()
+            s, t = self.session, self.session.tasks[task]
+            call = s.agent.first_call(t, degradations.make(name, **params), s.settings.seed, s.goal(t))
+            self._internal[key] = stages.internal_stages(s.agent, call, s.goal(t), s.d_step)
+        return self._internal[key]
+
+    def representation(self, name: str, params: dict[str, Any], task: int) -> float:
+        """Stage 1 alone (D_repr, no planning): two encodings of the first window."""
+        key = _key(name, params, task)
+        if key in self._internal:
+            return self._internal[key].d_repr
+        if key not in self._shift:
+            self._spend()
+            s, t = self.session, self.session.tasks[task]
+            stream, _ = s.agent.start(t, degradations.make(name, **params), s.settings.seed)
+            clean, degraded = s.agent.context(stream.clean_window()), s.agent.context(stream.window())
+            self._shift[key] = stages.window_distance(s.agent.model, clean, degraded) / s.d_step
+        return self._shift[key]
+
+    def aggregate(self, name: str, params: dict[str, Any]) -> dict:
+        """Condition-level Stages 1-3 over every task of the run (as the sensing suite reports them)."""
+        return stages.aggregate_internal([self.internal(name, params, i) for i in range(len(self.session.tasks))])
+
+
+def stage_checks(values: dict, threshold) -> dict[str, tuple[str, float, float, bool]]:  # noqa: ANN001 - key -> float
+    """Each internal stage's check on aggregated values: stage -> (metric, value, threshold, passed).
+
+    ``threshold(key)`` gives the run's threshold for ``repr_max``, ``residual_max`` and ``same_top_min``.
+    A residual of nan (the contexts are identical) passes: nothing entered to persist.
+    """
+    repr_max, residual_max, k = threshold("repr_max"), threshold("residual_max"), threshold("same_top_min")
+    residual = values["residual"]
+    return {
+        "representation": ("d_repr", values["d_repr"], repr_max, values["d_repr"] < repr_max),
+        "prediction": ("D5/Dcontext", residual, residual_max, bool(np.isnan(residual) or residual < residual_max)),
+        "planning": ("same_top_fraction", values["same_top_fraction"], k, values["same_top_fraction"] >= k),
+    }

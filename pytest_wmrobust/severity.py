@@ -1,0 +1,74 @@
+"""One scalar severity per condition: which parameter, its identity end and its most severe end.
+
+Severity ``s`` runs from 0 (the identity: the condition changes nothing) to 1
+(the most severe setting searched). Breaking-point bisection and the
+directional (DIR) checks both read this table, so "more severe" means the
+same thing everywhere. Parameters not named here stay at their defaults,
+except ``fixed`` ones, pinned so the response to ``s`` is not hidden by chance
+(an occlusion that may not happen at all, for example).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from . import degradations
+
+
+@dataclass(frozen=True)
+class Severity:
+    """How condition ``condition`` grows more severe: ``param`` from ``mild`` (s=0) to ``severe`` (s=1)."""
+
+    condition: str
+    param: str
+    mild: float
+    severe: float
+    fixed: dict[str, Any] = field(default_factory=dict)
+    why: str = ""
+
+    def value(self, s: float) -> float | int:
+        """The parameter value at severity ``s`` in [0, 1] (rounded to the parameter's integer or odd grid)."""
+        if not 0.0 <= s <= 1.0:
+            raise ValueError(f"{self.condition}: severity {s!r} is out of range; valid: numbers in [0, 1]")
+        spec = {p.name: p for p in degradations.specs(self.condition)}[self.param]
+        raw = self.mild + s * (self.severe - self.mild)
+        if spec.odd:
+            return int(2 * round((raw - 1) / 2) + 1)
+        return int(round(raw)) if spec.integer else float(raw)
+
+    def params(self, s: float) -> dict[str, Any]:
+        """Every parameter this severity sets (the swept one and the pinned ones)."""
+        return {**self.fixed, self.param: self.value(s)}
+
+    def of(self, params: dict[str, Any]) -> float:
+        """The severity in [0, 1] of a parameter dict (inverse of :meth:`value`, before rounding)."""
+        return (float(params[self.param]) - self.mild) / (self.severe - self.mild)
+
+    @property
+    def reference(self) -> float:
+        """The severity of the condition's default (the paper's setting)."""
+        default = next(p.default for p in degradations.specs(self.condition) if p.name == self.param)
+        return self.of({self.param: default})
+
+    @property
+    def grid(self) -> int | None:
+        """Number of distinct values for integer parameters (bisection stops there), None for real ones."""
+        spec = {p.name: p for p in degradations.specs(self.condition)}[self.param]
+        if spec.odd:
+            return int(abs(self.severe - self.mild)) // 2
+        return int(abs(self.severe - self.mild)) if spec.integer else None
+
+
+SEVERITIES: dict[str, Severity] = {s.condition: s for s in (
+    Severity("low_light", "gain", 1.0, 0.0),
+    Severity("overexposure", "factor", 1.0, 10.0),
+    Severity("motion_blur", "kernel", 1, 63, {"angle": 0.0}),
+    Severity("transient_occlusion", "size", 1, 224, {"p": 1.0}, "p pinned to 1: every segment occluded"),
+    Severity("water_drop", "coverage", 0.0, 0.6),
+    Severity("frame_loss", "p", 0.0, 1.0),
+    Severity("substitution_prior", "p", 0.0, 1.0),
+    Severity("substitution_current", "p", 0.0, 1.0),
+    Severity("delay_5", "steps", 0, 30, why="up to the 30-step pre-roll; beyond it the stream repeats its oldest frame"),
+    Severity("delay_10", "steps", 0, 30, why="up to the 30-step pre-roll; beyond it the stream repeats its oldest frame"),
+)}

@@ -1,0 +1,55 @@
+"""--suite=fuzz: Hypothesis draws condition parameters and a task; Stages 1-3 must hold (no closed loop).
+
+Per condition, three tests:
+
+* ``test_stage_checks_hold_for_drawn_parameters``: every internal stage check
+  (the same thresholds as the sensing suite, on one task) holds for parameters
+  drawn over the condition's valid range; a violation shrinks to the mildest
+  failing parameters.
+* ``test_more_severe_never_shifts_less`` (CheckList's DIR test): along the
+  condition's severity (:mod:`pytest_wmrobust.severity`), a more severe setting
+  must not give a smaller Stage 1 shift on the same task. Tolerance: 5% of the
+  milder shift plus 0.05 d_step, so float noise is not a finding.
+* ``test_kept_example``: examples kept in ``[tool.wmrobust.fuzz]``, rerun as given.
+
+Effort is set by ``--wm-fuzz-profile`` (quick for CI, thorough to hunt).
+"""
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pytest_wmrobust import strategies
+from pytest_wmrobust.severity import SEVERITIES
+
+DIR_RELATIVE, DIR_ABSOLUTE = 0.05, 0.05
+
+
+@settings(settings.get_profile("wmrobust"))
+@given(draw=st.data())
+def test_stage_checks_hold_for_drawn_parameters(condition, fuzz, draw):
+    params = draw.draw(strategies.params(condition), label="params")
+    task = draw.draw(fuzz.task, label="task")
+    fuzz.check(condition, params, task)
+
+
+@settings(settings.get_profile("wmrobust"))
+@given(draw=st.data())
+def test_more_severe_never_shifts_less(condition, fuzz, draw):
+    severity = SEVERITIES[condition]
+    milder = draw.draw(st.integers(0, 99), label="milder severity (%)") / 100
+    step = draw.draw(st.integers(1, 100), label="severity step (%)") / 100
+    harsher = min(1.0, milder + step)
+    task = draw.draw(fuzz.task, label="task")
+    mild, harsh = severity.params(milder), severity.params(harsher)
+    d_mild, d_harsh = fuzz.shift(condition, mild, task), fuzz.shift(condition, harsh, task)
+    allowed = d_mild * (1 - DIR_RELATIVE) - DIR_ABSOLUTE
+    if d_harsh < allowed:
+        fuzz.record_direction({"condition": condition, "task": task, "milder": mild, "harsher": harsh,
+                               "d_repr_milder": d_mild, "d_repr_harsher": d_harsh})
+        raise AssertionError(f"{condition}: D_repr fell from {d_mild:.3g} at {mild} to {d_harsh:.3g} at the more severe "
+                             f"{harsh} on task {task} (tolerance: {DIR_RELATIVE:.0%} + {DIR_ABSOLUTE} d_step)")
+
+
+def test_kept_example(kept_example, fuzz):
+    params = {k: v for k, v in kept_example.items() if k not in ("condition", "task")}
+    fuzz.check(kept_example["condition"], params, kept_example["task"])
