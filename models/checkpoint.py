@@ -22,10 +22,14 @@ from pytest_wmrobust.wm import CheckpointError, file_digest
 VERSION = 1
 
 
-def save_checkpoint(model: nn.Module, path: Path, provenance: dict, fmt: str) -> Path:
-    """Write ``model`` (config, weights, normalisation, provenance) atomically to ``path``."""
+def save_checkpoint(model: nn.Module, path: Path, provenance: dict, fmt: str, dtype: torch.dtype | None = None) -> Path:
+    """Write ``model`` (config, weights, normalisation, provenance) atomically to ``path``.
+
+    ``dtype`` (e.g. float16) stores floating weights smaller; loading casts them back into the model's float32.
+    """
     norms = {k: getattr(model, k).detach().cpu().clone() for k in model.NORMS}
-    state = {k: v for k, v in model.state_dict().items() if k not in norms}
+    state = {k: v.to(dtype) if dtype is not None and v.is_floating_point() else v
+             for k, v in model.state_dict().items() if k not in norms}
     blob = {"format": fmt, "version": VERSION, "config": model.cfg.to_dict(), "state_dict": state,
             "norms": norms, "provenance": provenance}
     buf = io.BytesIO()

@@ -21,7 +21,7 @@ class Collector:
         self.results: dict[str, dict] = {}
         self.checks: list[dict] = []
         self.findings: dict[str, list[dict]] = {}  # fuzz failures, directional reversals, breaking points
-        self.run: dict = {}
+        self.runs: dict[str, dict] = {}  # per model: digest, planner, d_step, ...
         self.clean = {"computed": 0, "reused": 0}
         self._sent: set[str] = set()
         self.is_worker = hasattr(config, "workerinput")
@@ -36,12 +36,12 @@ class Collector:
         check = item.stash.get(RUN.checks, None)
         if check is not None:
             payload["check"] = check | {"test": item.nodeid}
-            condition = check["condition"]
-            session = self.state.session
-            if condition not in self._sent and condition in session.results:
-                self._sent.add(condition)
-                payload["result"] = session.results[condition].to_dict()
-                payload["run"] = session.run_fields() | {"d_step": session.d_step}
+            session = self.state.session_for(check["model"])
+            memo = (check["condition"], check["clean_solved_only"])
+            if check["key"] not in self._sent and memo in session.results:
+                self._sent.add(check["key"])
+                payload["result"] = session.results[memo].to_dict()
+            payload["run"] = session.run_fields() | {"d_step": session.d_step}
         findings = item.stash.get(RUN.findings, None)
         if findings:
             payload["findings"] = findings
@@ -57,11 +57,11 @@ class Collector:
         if "check" in payload:
             self.checks.append(payload["check"])
         if "result" in payload:
-            self.results[payload["check"]["condition"]] = payload["result"]
+            self.results[payload["check"]["key"]] = payload["result"]
         for section, finding in payload.get("findings", []):
             self.findings.setdefault(section, []).append(finding)
         if "run" in payload:
-            self.run = payload["run"]
+            self.runs[payload["run"]["model"]] = payload["run"]
 
     @pytest.hookimpl(wrapper=True)
     def pytest_runtestloop(self, session: pytest.Session):  # noqa: ANN201
@@ -124,10 +124,19 @@ class Collector:
             terminalreporter.write_line(self.gate_error or table(self.comparisons, self.state.settings.compare))
 
     @property
+    def run(self) -> dict:
+        """The primary model's run fields."""
+        return self.runs.get(self.state.settings.wm, next(iter(self.runs.values()), {}))
+
+    @property
     def has_results(self) -> bool:
         return bool(self.results or self.findings)
 
     def _own_clean_counts(self) -> dict:
-        session = self.state.__dict__.get("session")  # only if this process built one
-        cache = session.__dict__.get("clean_cache") if session is not None else None
-        return {"computed": cache.computed, "reused": cache.reused} if cache else {"computed": 0, "reused": 0}
+        counts = {"computed": 0, "reused": 0}
+        for session in self.state.sessions.values():  # only the sessions this process built
+            cache = session.__dict__.get("clean_cache")
+            if cache is not None:
+                counts["computed"] += cache.computed
+                counts["reused"] += cache.reused
+        return counts

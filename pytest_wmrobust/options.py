@@ -73,8 +73,12 @@ def _suite(value: str) -> str:
 
 
 def _model(value: str) -> str:
-    registry.model_factory(value)
-    return value
+    names = [v.strip() for v in value.split(",")]
+    for name in names:
+        registry.model_factory(name)
+    if len(set(names)) != len(names):
+        raise ValueError(f"--wm={value}: a model is named twice")
+    return ",".join(names)
 
 
 def _conditions(value: str) -> tuple[str, ...]:
@@ -87,13 +91,14 @@ def _conditions(value: str) -> tuple[str, ...]:
 
 
 OPTIONS: tuple[Option, ...] = (
-    Option("--wm", "wm", "world model to test: dinowm, lewm or package.module:factory; activates the plugin",
+    Option("--wm", "wm", "world model(s) to test: dinowm, lewm or package.module:factory, comma-separated to compare "
+           "several in one run (dinowm,lewm); activates the plugin",
            _model, metavar="MODEL"),
     Option("--suite", "wm_suite", "robustness suite to run (a file in the shipped suites/)", _suite, metavar="NAME"),
     Option("--wm-seed", "wm_seed", "run seed for every random draw (default 0)", _nonneg_int("seed"), default="0",
            metavar="N"),
-    Option("--wm-env", "wm_env", "environment and task set: scene-drawer (default) or cube",
-           _choice("env", registry.ENVS), default="scene-drawer", metavar="ENV"),
+    Option("--wm-env", "wm_env", "environment and task set: scene-drawer or cube (default: cube for --suite=cube, "
+           "scene-drawer otherwise)", _choice("env", registry.ENVS), metavar="ENV"),
     Option("--wm-tasks", "wm_tasks", "use the first N tasks of the fixed task set (default: all 50)",
            _positive_int("--wm-tasks"), metavar="N"),
     Option("--wm-conditions", "wm_conditions", "comma-separated conditions to run (default: all ten)", _conditions,

@@ -15,8 +15,11 @@ import json
 from importlib import metadata
 from pathlib import Path
 
+from . import stages
 from .atomic import write_bytes_atomic, write_text_atomic
 from .registry import CONDITIONS
+
+FAMILY = {c: "visual" if i < 5 else "temporal" for i, c in enumerate(CONDITIONS)}
 
 SCHEMA = "pytest-wmrobust/report"
 SCHEMA_VERSION = 1
@@ -37,7 +40,10 @@ def build_report(collector) -> dict:  # noqa: ANN001 - collector.Collector
     """The report model: run identity, thresholds, per-condition stages (per task and aggregate), checks."""
     state = collector.state
     settings = state.settings
-    ordered = [c for c in CONDITIONS if c in collector.results]
+    models = list(settings.models)
+    results = collector.results
+    ordered = sorted(results, key=lambda k: (models.index(results[k]["model"]) if results[k]["model"] in models else 0,
+                                             CONDITIONS.index(results[k]["condition"]["name"])))
     return {
         "schema": SCHEMA, "version": SCHEMA_VERSION,
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
@@ -45,13 +51,20 @@ def build_report(collector) -> dict:  # noqa: ANN001 - collector.Collector
         "env": settings.env, "taskset": {"version": collector.run.get("taskset_version"), "tasks": settings.tasks},
         "seed": settings.seed, "planner": collector.run.get("planner"), "profile": settings.profile,
         "d_step": collector.run.get("d_step"), "packages": _versions(),
-        "thresholds": {"source": state.thresholds.source, "values": state.thresholds.resolved(ordered, settings.wm)},
+        "models": {m: {k: r.get(k) for k in ("model_digest", "planner", "d_step")} for m, r in collector.runs.items()},
+        "thresholds": {"source": state.thresholds.source, "values": {
+            k: state.thresholds.resolved([results[k]["condition"]["name"]], results[k]["model"] or settings.wm)[
+                results[k]["condition"]["name"]] for k in ordered}},
         "clean_runs": dict(collector.clean),
-        "conditions": {c: collector.results[c] for c in ordered},
+        "conditions": {k: results[k] for k in ordered},
         "checks": sorted(collector.checks, key=lambda c: c["test"]),
         "fuzz": sorted(collector.findings.get("fuzz", []), key=lambda f: f["test"]),
         "directional": sorted(collector.findings.get("directional", []), key=lambda f: f["test"]),
         "frontier": _frontier_order(collector.findings.get("frontier", [])),
+        "recovery": sorted(collector.findings.get("recovery", []), key=lambda r: CONDITIONS.index(r["condition"])),
+        "transitions": {m: stages.transitions({results[k]["condition"]["name"]: results[k] for k in ordered
+                                               if results[k]["model"] == m}, FAMILY)
+                        for m in models if any(results[k]["model"] == m for k in ordered)},
         "gate": None if state.gate is None else {
             "baseline": str(settings.compare), "error": collector.gate_error,
             "comparisons": [{"condition": c.condition, "rule": str(c.rule), "baseline": c.baseline, "current": c.current,
@@ -68,7 +81,7 @@ def _failed(report: dict) -> dict[str, list[str]]:
     failed: dict[str, list[str]] = {}
     for check in report["checks"]:
         if not check["passed"]:
-            failed.setdefault(check["condition"], []).append(check["check"])
+            failed.setdefault(check.get("key", check["condition"]), []).append(check["check"])
     return failed
 
 
@@ -82,13 +95,22 @@ def rows(report: dict) -> list[list[str]]:
             name, f"{s['d_repr']:.3f}", f"{s['residual']:.3f}", f"{s['median_rank']:g}", f"{s['worst_rank']}",
             f"{s['same_top']}/{s['n']}", f"{o['sr_clean']:.0%}->{o['sr_degraded']:.0%}",
             f"{o['dsr']:+.2f} [{o['ci_low']:+.2f},{o['ci_high']:+.2f}]", f"{o['down_flips']}/{o['up_flips']}",
-            ", ".join(failed.get(name, [])) or "-",
+            _exposure_cell(res.get("exposure", {})), ", ".join(failed.get(name, [])) or "-",
         ])
     return out
 
 
 HEADER = ["condition", "S1 D_repr", "S2 D5/Dctx", "S3 med.rank", "worst", "same-top", "S4 SR", "dSR [95% CI]",
-          "down/up", "failed checks"]
+          "down/up", "exposed (latest); subset SR", "failed checks"]
+
+
+def _exposure_cell(e: dict) -> str:
+    """Temporal exposure: tasks exposed (latest entry stale) / tasks; success on the exposed subset, clean -> degraded."""
+    if not e or not e.get("kind"):
+        return "-"
+    sub = e["exposed_subset"]
+    return (f"{e['tasks_exposed']} ({e['tasks_latest_exposed']})/{e['n']}; "
+            f"{sub['clean_successes']}->{sub['degraded_successes']}/{sub['n']}")
 
 
 def terminal_table(report: dict) -> str:
@@ -129,8 +151,82 @@ def frontier_rows(report: dict) -> list[list[str]]:
     return out
 
 
+def transition_lines(report: dict) -> list[str]:
+    """Outcome transitions per model and family, with their denominators."""
+    lines = []
+    for model, families in report["transitions"].items():
+        lines += _transition_lines(families, f"{model} " if len(report["transitions"]) > 1 else "")
+    return lines
+
+
+def _transition_lines(families: dict, prefix: str) -> list[str]:
+    lines = []
+    for family, t in families.items():
+        lines.append(f"{prefix}{family}: {t['down_flips']} down-flips / {t['clean_successes']} clean successes and "
+                     f"{t['up_flips']} up-flips / {t['pairs'] - t['clean_successes']} clean failures over "
+                     f"{t['pairs']} task x condition pairs ({len(t['conditions'])} conditions); "
+                     f"terminal error +{stages.LARGE_ERROR_MM:g} mm or more in {t['large_error_increases_among_clean_successes']}"
+                     f" clean successes, {t['down_flips_with_large_error']} of the down-flips among them")
+        occ = t.get("transient_occlusion")
+        if occ:
+            lines.append(f"  transient_occlusion: first plan clean in {occ['first_plan_clean']} tasks; down-flips "
+                         f"{occ['down_flips_first_plan_clean']} with a clean first plan, "
+                         f"{occ['down_flips_first_plan_occluded']} with an occluded one")
+    return lines
+
+
+def recovery_lines(report: dict) -> list[str]:
+    lines = []
+    for r in report["recovery"]:
+        s = r["summary"]
+        lines.append(f"{r['condition']}: restored plan nearer the clean one in {s['toward_clean']}/{s['pairs']} pairs "
+                     f"({s['tasks']} tasks); median decrease of the distance to the clean plan: first action "
+                     f"{s['median_decrease_first_action']:+.1%}, whole sequence {s['median_decrease_sequence']:+.1%}")
+    return lines
+
+
+TABLE2_HEADER = ["model", "condition", "Stage 1 repr.", "Stage 2 D5/Dctx", "median rank", "same-top", "success",
+                 "tasks"]
+
+
+def table2_rows(report: dict) -> list[list[str]]:
+    """The paper's Table 2 layout: per model and condition, success over clean-solved tasks (exposed subset)."""
+    out = []
+    for res in report["conditions"].values():
+        s, e = res["stages"]["internal"], res.get("exposure", {})
+        o = res["stages"]["outcome"]
+        wins = round(o["sr_degraded"] * o["n"])
+        success = f"{wins}/{o['n']}"
+        if e.get("kind"):
+            sub = e["exposed_subset"]
+            success += f" ({sub['degraded_successes']}/{sub['n']})"
+        out.append([res["model"], res["condition"]["name"], f"{s['d_repr']:.3g}", f"{s['residual']:.3g}",
+                    f"{s['median_rank']:g}", f"{s['same_top']}/{s['n']}", success,
+                    "clean-solved" if res.get("clean_solved_only") else "all"])
+    return out
+
+
+def wants_table2(report: dict) -> bool:
+    return len(report["models"]) > 1 or any(r.get("clean_solved_only") for r in report["conditions"].values())
+
+
+def _text_table(header: list[str], body: list[list[str]], indent: str = "") -> list[str]:
+    table = [header, *body]
+    widths = [max(len(r[i]) for r in table) for i in range(len(header))]
+    lines = [indent + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in table]
+    lines.insert(1, indent + "  ".join("-" * w for w in widths))
+    return lines
+
+
 def _findings_text(report: dict) -> list[str]:
     lines = []
+    if report["conditions"] and wants_table2(report):
+        lines += ["by model (the paper's Table 2 layout; Stage 1 normalised within each model; success: degraded "
+                  "successes / tasks (exposed subset)):", *_text_table(TABLE2_HEADER, table2_rows(report), "  ")]
+    if report["transitions"]:
+        lines += ["outcome transitions:", *("  " + t for t in transition_lines(report))]
+    if report["recovery"]:
+        lines += ["recovery counterfactual (latest entry restored):", *("  " + r for r in recovery_lines(report))]
     if report["fuzz"]:
         lines.append(f"fuzz: {len(report['fuzz'])} stage check(s) failed; smallest failing parameters found:")
         for f in report["fuzz"]:
@@ -160,6 +256,16 @@ def markdown(report: dict) -> str:
         lines += ["| " + " | ".join(r) + " |" for r in rows(report)]
         lines += ["", f"Clean runs computed {report['clean_runs']['computed']}, reused {report['clean_runs']['reused']}.",
                   ""]
+    if report["conditions"] and wants_table2(report):
+        lines += ["## By model", "", "Stage 1 normalised within each model; success: degraded successes / tasks "
+                  "(planner-exposed subset).", "", "| " + " | ".join(TABLE2_HEADER) + " |", "|" + "---|" * len(TABLE2_HEADER)]
+        lines += ["| " + " | ".join(r) + " |" for r in table2_rows(report)] + [""]
+    if report["transitions"]:
+        lines += ["## Outcome transitions", "", *(f"* {t}" for t in transition_lines(report)), ""]
+    if report["recovery"]:
+        lines += ["## Recovery counterfactual", "", "Plans at the same start state from the degraded window, the degraded "
+                  "window with only its latest entry restored, and the clean window (same seed).", "",
+                  *(f"* {r}" for r in recovery_lines(report)), ""]
     if report["fuzz"] or report["directional"]:
         lines += ["## Fuzzing", "", "| test | condition | parameters | task | failed stage checks |", "|---|---|---|---|---|"]
         lines += [f"| `{f['test'].split('::')[-1]}` | {f['condition']} | {_params(f['params'])} | {f['task_id']} | "

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from functools import cached_property
+from dataclasses import dataclass, field
 
 import pytest
 
@@ -19,11 +18,24 @@ class RunState:
     thresholds: Thresholds
     gate: tuple | None = None  # (baseline report, rules) when --wm-compare is given
 
-    @cached_property
-    def session(self):  # noqa: ANN201 - session.WmSession (imports torch and mujoco on first use)
-        from .session import WmSession
+    sessions: dict = field(default_factory=dict)
 
-        return WmSession(self.settings, self.settings.cache)
+    def session_for(self, model: str):  # noqa: ANN201 - session.WmSession (imports torch and mujoco on first use)
+        """The session of ``model`` (one of ``settings.models``), built on first use."""
+        if model not in self.sessions:
+            from .session import WmSession
+
+            self.sessions[model] = WmSession(self.settings, self.settings.cache, model)
+        return self.sessions[model]
+
+    @property
+    def session(self):  # noqa: ANN201 - session.WmSession
+        """The primary model's session."""
+        return self.session_for(self.settings.wm)
+
+    def result_key(self, model: str, condition: str) -> str:
+        """How a condition's result is named in the report: ``condition``, or ``model/condition`` with several models."""
+        return condition if len(self.settings.models) == 1 else f"{model}/{condition}"
 
 
 class _Keys:

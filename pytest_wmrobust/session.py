@@ -32,25 +32,30 @@ class ConditionResult:
     """Stages 1-4 of one condition over the run's tasks: per task and aggregated."""
 
     condition: dict
+    model: str = ""
+    clean_solved_only: bool = False  # evaluated on the tasks the model solves under clean sensing (the cube suite)
     per_task: list[dict] = field(default_factory=list)
     stage123: dict = field(default_factory=dict)
     stage4: dict = field(default_factory=dict)
     exposure: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
-        return {"condition": self.condition, "per_task": self.per_task, "stages": {"internal": self.stage123,
+        return {"condition": self.condition, "model": self.model, "clean_solved_only": self.clean_solved_only,
+                "tasks": len(self.per_task), "per_task": self.per_task, "stages": {"internal": self.stage123,
                 "outcome": self.stage4}, "exposure": self.exposure}
 
 
 class WmSession:
     """Lazily built run objects and memoised condition results."""
 
-    def __init__(self, settings: RunSettings, cache_dir: Path):
+    def __init__(self, settings: RunSettings, cache_dir: Path, model: str | None = None):
         self.settings = settings
+        self.model = model or settings.wm  # the --wm spec this session loads
         self.cache_dir = cache_dir
-        self.results: dict[str, ConditionResult] = {}
+        self.results: dict[tuple[str, bool], ConditionResult] = {}
         self._goals: dict[str, object] = {}
         self.frontiers: dict[str, dict] = {}
+        self.recoveries: dict[str, dict] = {}
 
     @cached_property
     def env(self):  # noqa: ANN201 - envs.ManipEnv
@@ -81,7 +86,7 @@ class WmSession:
         spec = self.settings.device
         count = torch.cuda.device_count() if spec.startswith("cuda") else 1
         device = worker_device(spec, os.environ.get("PYTEST_XDIST_WORKER"), count)
-        model = load_model(self.settings.wm, self.settings.env, self.settings.checkpoint, device)
+        model = load_model(self.model, self.settings.env, self.settings.checkpoint, device)
         return Agent(self.env, model, CEMPlanner(model, PROFILES[self.settings.profile]))
 
     @cached_property
@@ -97,7 +102,7 @@ class WmSession:
     def run_fields(self) -> dict:
         """What identifies this run's numbers (also the clean-cache key, with the task id)."""
         model = self.agent.model
-        return {"model": self.settings.wm, "model_digest": model.digest, "env": self.settings.env,
+        return {"model": self.model, "model_digest": model.digest, "env": self.settings.env,
                 "taskset_version": self.taskset.version, "seed": self.settings.seed,
                 "planner": self.agent.planner.settings.to_dict()}
 
@@ -122,6 +127,16 @@ class WmSession:
                 self.settings.frontier_steps)
         return self.frontiers[name]
 
+    def recovery(self, name: str) -> dict:
+        """The recovery counterfactual of condition ``name`` on every task: per pair and summarised."""
+        if name not in self.recoveries:
+            from . import degradations, recovery
+
+            cond = degradations.make(name)
+            pairs = [recovery.counterfactual(self.agent, t, cond, self.settings.seed, self.goal(t)) for t in self.tasks]
+            self.recoveries[name] = {"condition": name, "pairs": pairs, "summary": recovery.summarise(pairs)}
+        return self.recoveries[name]
+
     def goal(self, task):  # noqa: ANN001, ANN201 - tasks.Task -> torch.Tensor
         """The goal latent of ``task`` (always clean), encoded once per process."""
         if task.id not in self._goals:
@@ -133,29 +148,40 @@ class WmSession:
         return self.clean_cache.get(
             fields, lambda: self.agent.run(task, self.taskset, None, self.settings.seed).to_dict())
 
-    def condition(self, name: str) -> ConditionResult:
-        """Stages 1-4 of condition ``name`` on every task (computed on first request)."""
-        if name in self.results:
-            return self.results[name]
+    @cached_property
+    def solved_tasks(self) -> list:
+        """The run's tasks this model solves under clean sensing (clean runs cached as for every condition)."""
+        return [t for t in self.tasks if self.clean_episode(t)["success"]]
+
+    def condition(self, name: str, clean_solved_only: bool = False) -> ConditionResult:
+        """Stages 1-4 of condition ``name`` on every task, or on the clean-solved ones (computed on first request)."""
+        if (name, clean_solved_only) in self.results:
+            return self.results[name, clean_solved_only]
+        import numpy as np
+
         from . import degradations
         from .closed_loop import Episode
 
         cond = degradations.make(name)
-        agent, result = self.agent, ConditionResult(cond.to_dict())
+        agent, result = self.agent, ConditionResult(cond.to_dict(), self.model, clean_solved_only)
+        tasks = self.solved_tasks if clean_solved_only else self.tasks
+        if not tasks:
+            raise ValueError(f"{self.model} solves none of the {len(self.tasks)} {self.settings.env} tasks under clean "
+                             "sensing, so no task is left to degrade")
         internal, clean_eps, deg_eps = [], [], []
-        for task in self.tasks:
+        for task in tasks:
             clean = Episode(**self.clean_episode(task))
             degraded = agent.run(task, self.taskset, cond, self.settings.seed)
             s = stages.internal_stages(agent, degraded.first_call, self.goal(task), self.d_step)
             internal.append(s)
             clean_eps.append(clean)
             deg_eps.append(degraded)
+            call = degraded.first_call
             result.per_task.append({"task": task.id, "direction": task.direction, **s.to_dict(),
+                                    "first_window_clean": bool(np.array_equal(call.window.frames, call.clean_window.frames)),
                                     "clean": clean.to_dict(), "degraded": degraded.to_dict()})
         result.stage123 = stages.aggregate_internal(internal)
         result.stage4 = stages.outcome(clean_eps, deg_eps)
-        exposed = [e.exposure for e in deg_eps]
-        result.exposure = {"tasks_exposed": sum(e["exposed"] for e in exposed),
-                           "tasks_latest_exposed": sum(e["latest_exposed"] for e in exposed), "n": len(exposed)}
-        self.results[name] = result
+        result.exposure = stages.exposure(clean_eps, deg_eps)
+        self.results[name, clean_solved_only] = result
         return result

@@ -14,7 +14,7 @@ from . import options
 class RunSettings:
     """What the user asked for; ``None`` fields fall back to the defaults documented on each option."""
 
-    wm: str
+    wm: str  # the primary model (the first of ``models``)
     suite: str | None
     seed: int
     env: str = "scene-drawer"
@@ -31,6 +31,11 @@ class RunSettings:
     compare: Path | None = None
     compare_fail: str | None = None
     compare_force: bool = False
+    models: tuple[str, ...] = ()  # every model of the run, in --wm order (just ``wm`` unless several are named)
+
+    def __post_init__(self) -> None:
+        if not self.models:
+            object.__setattr__(self, "models", (self.wm,))
 
     @classmethod
     def from_config(cls, config: pytest.Config) -> RunSettings | None:
@@ -43,8 +48,13 @@ class RunSettings:
             return None
         v = options.resolve(config)
         here = Path(config.invocation_params.dir)  # like --junitxml, paths are relative to where pytest runs
+        models = tuple(v["wm"].split(","))
+        if len(models) > 1 and v["wm_checkpoint"] is not None:
+            raise pytest.UsageError(f"--wm-checkpoint names one model's weights; run --wm={v['wm']} without it, "
+                                    "or one model at a time")
+        env = v["wm_env"] or ("cube" if v["suite"] == "cube" else "scene-drawer")
         return cls(
-            wm=v["wm"], suite=v["suite"], seed=v["wm_seed"], env=v["wm_env"], tasks=v["wm_tasks"],
+            wm=models[0], models=models, suite=v["suite"], seed=v["wm_seed"], env=env, tasks=v["wm_tasks"],
             conditions=v["wm_conditions"] or (), profile=v["wm_profile"], checkpoint=v["wm_checkpoint"],
             device=v["wm_device"], threads=v["wm_threads"], fuzz_profile=v["wm_fuzz_profile"],
             frontier_steps=v["wm_frontier_steps"],

@@ -106,3 +106,50 @@ def outcome(clean: list[Episode], degraded: list[Episode]) -> dict:
         "large_error_increases": int((increase >= LARGE_ERROR_MM).sum()),
         "large_error_increases_among_clean_successes": int(((increase >= LARGE_ERROR_MM) & clean_ok).sum()),
     }
+
+
+def exposure(clean: list[Episode], degraded: list[Episode]) -> dict:
+    """Temporal exposure over tasks, and Stage 4 on the planner-exposed subset (the paper's "14/17 (9/12)")."""
+    exp = [e.exposure for e in degraded]
+    subset = [i for i, e in enumerate(exp) if e.get("exposed")]
+    return {
+        "kind": exp[0].get("kind", "") if exp else "", "n": len(exp),
+        "tasks_exposed": len(subset), "tasks_latest_exposed": sum(bool(e.get("latest_exposed")) for e in exp),
+        "tasks_first_call_exposed": sum(bool(e.get("first_call_exposed")) for e in exp),
+        "calls": sum(e.get("calls", 0) for e in exp), "calls_exposed": sum(e.get("calls_exposed", 0) for e in exp),
+        "calls_latest": sum(e.get("calls_latest", 0) for e in exp),
+        "exposed_subset": {"n": len(subset), "clean_successes": sum(clean[i].success for i in subset),
+                           "degraded_successes": sum(degraded[i].success for i in subset)},
+    }
+
+
+def transitions(conditions: dict[str, dict], family_of: dict[str, str]) -> dict:
+    """Per family, over tasks x conditions: outcome flips, large terminal-error increases and how they overlap.
+
+    ``conditions`` maps a condition to its result dict (``per_task`` rows with ``clean`` and ``degraded``
+    episodes); for transient occlusion, down-flips are split by whether the first planning window was clean.
+    """
+    out: dict[str, dict] = {}
+    for name, res in conditions.items():
+        fam = out.setdefault(family_of[name], {"conditions": [], "pairs": 0, "clean_successes": 0, "down_flips": 0,
+                                               "up_flips": 0, "large_error_increases_among_clean_successes": 0,
+                                               "down_flips_with_large_error": 0})
+        fam["conditions"].append(name)
+        for row in res["per_task"]:
+            c, d = row["clean"], row["degraded"]
+            large = c["success"] and d["terminal_error_mm"] - c["terminal_error_mm"] >= LARGE_ERROR_MM
+            down = c["success"] and not d["success"]
+            fam["pairs"] += 1
+            fam["clean_successes"] += c["success"]
+            fam["down_flips"] += down
+            fam["up_flips"] += d["success"] and not c["success"]
+            fam["large_error_increases_among_clean_successes"] += large
+            fam["down_flips_with_large_error"] += down and large
+            if name == "transient_occlusion":
+                occ = fam.setdefault("transient_occlusion", {"down_flips_first_plan_clean": 0,
+                                                             "down_flips_first_plan_occluded": 0, "first_plan_clean": 0})
+                occ["first_plan_clean"] += row.get("first_window_clean", False)
+                if down:
+                    key = "first_plan_clean" if row.get("first_window_clean") else "first_plan_occluded"
+                    occ[f"down_flips_{key}"] += 1
+    return out

@@ -31,12 +31,14 @@ DEFAULTS: dict[str, float] = {
     "residual_max": 0.5,  # Stage 2: D5 / Dcontext must stay below: at most half the context shift persists
     "same_top_min": 0.5,  # Stage 3: fraction of tasks whose clean winner stays rank 1 must reach
     "dsr_lower_min": -0.25,  # Stage 4: lower end of the dSR 95% Tango interval must stay above
+    "recovery_min": 0.5,  # recovery: fraction of pairs where restoring the latest entry moves the plan toward clean
 }
 DOC = {
     "repr_max": "Stage 1: D_repr < repr_max",
     "residual_max": "Stage 2: D5/Dcontext < residual_max",
     "same_top_min": "Stage 3: same-top fraction >= same_top_min",
     "dsr_lower_min": "Stage 4: lower bound of the dSR 95% interval > dsr_lower_min",
+    "recovery_min": "recovery: fraction of pairs moving toward the clean plan >= recovery_min",
 }
 
 

@@ -78,7 +78,10 @@ def test_checkpoint_round_trip_and_planning(model, tmp_path):
     path = save_checkpoint(model, tmp_path / "m.pt", {"note": "test"})
     loaded = load_checkpoint(path)
     z = model.encode(frames(1, 3), None)
-    assert torch.allclose(loaded.encode(frames(1, 3), None), z)
+    assert torch.allclose(loaded.encode(frames(1, 3), None), z, atol=2e-3)  # weights stored as float16
+    again = load_checkpoint(save_checkpoint(loaded, tmp_path / "again.pt", {}))  # float16 values survive exactly
+    assert torch.equal(again.encode(frames(1, 3), None), loaded.encode(frames(1, 3), None))
+    assert path.stat().st_size < 0.6 * sum(p.numel() * 4 for p in model.parameters())
     assert loaded.provenance == {"note": "test"}
     assert load_model("lewm", "any", path).digest == loaded.digest
     plan = CEMPlanner(loaded, CEMSettings(samples=16, elites=4, iterations=2)).plan(z, torch.zeros(1, 2, 25), z[:, -1], 0)

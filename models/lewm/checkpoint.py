@@ -15,6 +15,8 @@ import dataclasses
 import json
 from pathlib import Path
 
+import torch
+
 
 from pytest_wmrobust.wm import CheckpointError, file_digest
 
@@ -29,8 +31,8 @@ PREFIXES = ("model.", "module.")
 
 
 def save_checkpoint(model: LeWM, path: Path, provenance: dict) -> Path:
-    """Write ``model`` atomically to ``path``."""
-    return _save(model, path, provenance, FORMAT)
+    """Write ``model`` atomically to ``path``, weights in float16 (half the size; planning runs in float32)."""
+    return _save(model, path, provenance, FORMAT, dtype=torch.float16)
 
 
 def load_checkpoint(path: Path, device: str = "cpu") -> LeWM:
