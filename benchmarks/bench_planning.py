@@ -1,11 +1,12 @@
 """One full CEM plan (300 samples x 30 iterations x horizon 5) per shipped model, beside its hardware bound.
 
-    python benchmarks/bench_planning.py [--env scene-drawer] [--threads 1] [--repeats 3]
+    python benchmarks/bench_planning.py [--runs dinowm@scene-drawer,lewm@cube] [--threads 1] [--repeats 3]
 
 The bound is the same number of raw matrix multiplications of the same shapes
-(every Linear layer the predictor runs during the plan, as bare ``torch.mm``),
-timed in the same run: the ratio says how much the model code adds on top of
-the arithmetic it cannot avoid.
+(every Linear layer the predictor runs during the plan, recorded by forward
+hooks on one rollout step, replayed as bare ``torch.mm``), timed in the same
+run: the ratio says how much the model code adds on top of the arithmetic it
+cannot avoid. Default: every shipped model.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -20,40 +22,52 @@ import torch
 from pytest_wmrobust.planning import CEMPlanner, CEMSettings
 from pytest_wmrobust.wm import load_model
 
+MODELS = Path(__file__).resolve().parents[1] / "models"
 
-def linear_shapes(model, batch_tokens: int) -> list[tuple[int, int, int]]:  # noqa: ANN001
-    """(rows, in, out) of every Linear in one predictor forward over ``batch_tokens`` token rows."""
-    shapes = []
-    for module in model.predictor.modules():
-        if isinstance(module, torch.nn.Linear):
-            shapes.append((batch_tokens, module.in_features, module.out_features))
+
+def shipped() -> list[str]:
+    """``model@env`` for every shipped checkpoint."""
+    return [f"{p.parent.name}@{p.stem}" for p in sorted(MODELS.glob("*/*.pt"))]
+
+
+def linear_shapes(model, context: torch.Tensor, past: torch.Tensor, samples: int) -> list[tuple[int, int, int]]:  # noqa: ANN001
+    """(rows, in, out) of every Linear the predictor runs in one rollout step of ``samples`` candidates."""
+    shapes: list[tuple[int, int, int]] = []
+    hooks = [m.register_forward_hook(lambda m, i, o: shapes.append((i[0].numel() // m.in_features, m.in_features,
+                                                                    m.out_features)))
+             for m in model.predictor.modules() if isinstance(m, torch.nn.Linear)]
+    try:
+        model.rollout(context, past, torch.zeros(samples, 1, past.shape[-1]))
+    finally:
+        for h in hooks:
+            h.remove()
     return shapes
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default="scene-drawer")
-    parser.add_argument("--models", default="dinowm")
+    parser.add_argument("--runs", default=",".join(shipped()), help="model@env pairs (default: every shipped model)")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     settings = CEMSettings()
-    for spec in args.models.split(","):
-        model = load_model(spec, args.env)
+    for run in args.runs.split(","):
+        spec, _, env = run.partition("@")
+        model = load_model(spec, env)
         rng = np.random.default_rng(0)
         frames = rng.integers(0, 256, (1, 3, 224, 224, 3), dtype=np.uint8)
-        proprio = np.zeros((1, 3, model.cfg.proprio_dim), np.float32)
+        proprio_dim = getattr(model.cfg, "proprio_dim", 0)
+        proprio = np.zeros((1, 3, proprio_dim), np.float32) if proprio_dim else None
         context = model.encode(frames, proprio)
-        goal = model.encode(frames[:, -1:], proprio[:, -1:])[:, 0]
+        goal = model.encode(frames[:, -1:], None if proprio is None else proprio[:, -1:])[:, 0]
         past = torch.zeros(1, model.history - 1, model.frameskip * model.env_action_dim)
         planner = CEMPlanner(model, settings)
-        plan_times, mm_times = [], []
-        rows = settings.samples * model.history * model.cfg.tokens
-        shapes = linear_shapes(model, rows)
+        shapes = linear_shapes(model, context, past, settings.samples)
         mats = [(torch.randn(r, i), torch.randn(i, o)) for r, i, o in shapes]
         calls = settings.iterations * settings.horizon
-        for rep in range(args.repeats):
+        plan_times, mm_times = [], []
+        for rep in range(args.repeats):  # alternate, so both see the same machine state
             start = time.perf_counter()
             planner.plan(context, past, goal, seed=rep)
             plan_times.append(time.perf_counter() - start)
@@ -64,9 +78,9 @@ def main() -> None:
             mm_times.append(time.perf_counter() - start)
         flops = 2 * calls * sum(r * i * o for r, i, o in shapes)
         p, m = statistics.median(plan_times), statistics.median(mm_times)
-        print(f"{spec} on {args.env}, {args.threads} thread(s): full CEM plan {settings.samples}x{settings.iterations}x"
+        print(f"{spec} on {env}, {args.threads} thread(s): full CEM plan {settings.samples}x{settings.iterations}x"
               f"{settings.horizon} median {p:.2f} s; the same {calls * len(shapes)} matmuls alone {m:.2f} s "
-              f"({flops / m / 1e9:.1f} GFLOP/s); plan / matmuls = {p / m:.2f}")
+              f"({flops / 1e9:.0f} GFLOP, {flops / m / 1e9:.1f} GFLOP/s); plan / matmuls = {p / m:.2f}")
 
 
 if __name__ == "__main__":

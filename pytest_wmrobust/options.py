@@ -81,6 +81,15 @@ def _model(value: str) -> str:
     return ",".join(names)
 
 
+def _tasks(value: str) -> int | tuple[int, ...]:
+    if "," not in value:
+        return _positive_int("--wm-tasks")(value)
+    picks = tuple(_nonneg_int("--wm-tasks task number")(v.strip()) for v in value.split(",") if v.strip())
+    if len(set(picks)) != len(picks):
+        raise ValueError(f"--wm-tasks {value!r} names a task twice")
+    return picks
+
+
 def _conditions(value: str) -> tuple[str, ...]:
     names = tuple(v.strip() for v in value.split(",") if v.strip())
     unknown = [n for n in names if n not in registry.CONDITIONS]
@@ -99,8 +108,8 @@ OPTIONS: tuple[Option, ...] = (
            metavar="N"),
     Option("--wm-env", "wm_env", "environment and task set: scene-drawer or cube (default: cube for --suite=cube, "
            "scene-drawer otherwise)", _choice("env", registry.ENVS), metavar="ENV"),
-    Option("--wm-tasks", "wm_tasks", "use the first N tasks of the fixed task set (default: all 50)",
-           _positive_int("--wm-tasks"), metavar="N"),
+    Option("--wm-tasks", "wm_tasks", "use the first N tasks of the fixed task set, or the task numbers listed "
+           "(e.g. 3,7,28); default: all 50", _tasks, metavar="N|I,J"),
     Option("--wm-conditions", "wm_conditions", "comma-separated conditions to run (default: all ten)", _conditions,
            metavar="A,B"),
     Option("--wm-profile", "wm_profile", "planner profile: paper (300x30, default), cpu (300x10) or smoke (plumbing only)",

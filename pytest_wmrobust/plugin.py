@@ -63,7 +63,8 @@ def _gate(settings):  # noqa: ANN001, ANN202 - RunSettings -> (baseline report, 
         raise pytest.UsageError(str(err)) from None
     known = {"env": settings.env, "seed": settings.seed, "profile": settings.profile}
     differ = [f"{k}: baseline {baseline.get(k)!r}, this run {v!r}" for k, v in known.items() if baseline.get(k) != v]
-    if baseline.get("taskset", {}).get("tasks") != settings.tasks:
+    tasks = list(settings.tasks) if isinstance(settings.tasks, tuple) else settings.tasks  # as JSON holds it
+    if baseline.get("taskset", {}).get("tasks") != tasks:
         differ.append(f"tasks: baseline {baseline.get('taskset', {}).get('tasks')!r}, this run {settings.tasks!r}")
     if differ and not settings.compare_force:
         raise pytest.UsageError(f"--wm-compare {settings.compare}: the baseline ran other settings ({'; '.join(differ)}); "

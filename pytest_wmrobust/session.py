@@ -71,8 +71,15 @@ class WmSession:
 
     @cached_property
     def tasks(self) -> list:
-        n = self.settings.tasks or len(self.taskset)
-        return self.taskset.tasks[:n]
+        """The run's tasks: all, the first N, or the numbered ones (``--wm-tasks``)."""
+        pick = self.settings.tasks
+        if isinstance(pick, tuple):
+            n = len(self.taskset)
+            bad = [i for i in pick if i >= n]
+            if bad:
+                raise ValueError(f"--wm-tasks: task number(s) {bad} out of range; the {self.settings.env} set has 0..{n - 1}")
+            return [self.taskset.tasks[i] for i in pick]
+        return self.taskset.tasks[: pick or len(self.taskset)]
 
     @cached_property
     def agent(self):  # noqa: ANN201 - closed_loop.Agent

@@ -18,7 +18,7 @@ class RunSettings:
     suite: str | None
     seed: int
     env: str = "scene-drawer"
-    tasks: int | None = None
+    tasks: int | tuple[int, ...] | None = None  # the first N tasks, or these task numbers
     conditions: tuple[str, ...] = ()
     profile: str = "paper"
     checkpoint: str | None = None

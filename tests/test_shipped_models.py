@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from pytest_wmrobust.models import dinowm
+from pytest_wmrobust.models import dinowm, lewm
 from pytest_wmrobust.wm import load_model
 
 
@@ -19,6 +19,31 @@ def test_dinowm_scene_drawer_loads_by_name_with_its_provenance():
     assert prov["predictor_val_loss"] < prov["predictor_copy_last_baseline"]
     assert dinowm.shipped_checkpoint("scene-drawer").with_suffix(".md").read_text().count(prov["commit"]) == 1
     assert json.dumps(prov)  # plain data
+
+
+def test_lewm_cube_loads_by_name_with_its_provenance():
+    model = load_model("lewm", "cube")
+    prov = model.provenance
+    for key in ("data_command", "train_commands", "steps", "commit", "val_prediction_loss", "clean_success"):
+        assert key in prov, key
+    assert prov["val_prediction_loss"] < prov["copy_last_baseline"]
+    assert prov["clean_success"]["tasks"] == 50 and prov["clean_success"]["planner"]["iterations"] == 30
+    assert lewm.shipped_checkpoint("cube").stat().st_size < 4_000_000
+    assert lewm.shipped_checkpoint("cube").with_suffix(".md").read_text().count(prov["commit"]) == 1
+
+
+@pytest.mark.slow
+def test_both_models_compare_on_cube_in_one_run(pytester):
+    """``--wm=dinowm,lewm --suite=cube``: each model on the tasks it solves clean, one Table 2 in the report."""
+    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--wm=dinowm,lewm", "--suite=cube", "--wm-tasks=6",
+                                           "--wm-conditions=delay_10", "--wm-profile=smoke", "--wm-report=out", "-n", "2")
+    assert result.ret in (0, 1), result.stdout.str()[-3000:]
+    report = json.loads((pytester.path / "out" / "report.json").read_text())
+    assert set(report["models"]) == {"dinowm", "lewm"} and report["env"] == "cube"
+    assert list(report["conditions"]) == ["dinowm/delay_10", "lewm/delay_10"]
+    for res in report["conditions"].values():
+        assert res["clean_solved_only"] and all(row["clean"]["success"] for row in res["per_task"])
+    result.stdout.fnmatch_lines(["*by model (the paper's Table 2 layout*", "*dinowm*delay_10*", "*lewm*delay_10*"])
 
 
 @pytest.mark.slow
