@@ -84,3 +84,46 @@ def test_checkpoint_errors_name_the_file_and_the_mismatch(model, tmp_path):
     torch.save(blob, other)
     with pytest.raises(CheckpointError, match=r"do not fit the DinoWM architecture.*shape mismatches .*encoder.head.weight: expected \(16, 96\), found \(32, 96\)"):
         load_checkpoint(other)
+
+
+def hub_state_dict(cfg):
+    """A state dict with torch hub's dinov2 key names and shapes (random values), as a user's file would hold."""
+    from pytest_wmrobust.models.dinowm.dinov2 import DinoV2Encoder
+
+    torch.manual_seed(0)
+    state = DinoV2Encoder(cfg).state_dict()
+    assert {"cls_token", "pos_embed", "mask_token", "patch_embed.proj.weight", "blocks.0.ls1.gamma",
+            "blocks.0.attn.qkv.weight", "blocks.0.mlp.fc1.weight", "norm.weight"} <= set(state)
+    return {k: torch.randn_like(v) * 0.02 for k, v in state.items()}
+
+
+def test_dinov2_state_dict_loads_as_dinowm_encoder(tmp_path):
+    from pytest_wmrobust.models.dinowm.dinov2 import DinoV2Config, load_dinov2
+
+    cfg = DinoV2Config(depth=2, dim=64, heads=2)  # ViT-S/14's layout, fewer and narrower layers
+    path = tmp_path / "dinov2_vits14.pth"
+    torch.save(hub_state_dict(cfg), path)
+    encoder = load_dinov2(path, cfg)
+    tokens = encoder(torch.zeros(2, 3, 196, 196))
+    assert tokens.shape == (2, 196, 64)  # 14 x 14 patch tokens, CLS dropped, as DINO-WM uses them
+    wm = DinoWM(DinoWMConfig(image_size=196, patch=14, encoder_dim=64, encoder_depth=2, encoder_heads=2, token_dim=64,
+                             encoder="dinov2", predictor_depth=1, proprio_dim=4))
+    wm.encoder.load_state_dict(encoder.state_dict())
+    z = wm.encode(frames(1, 3), np.zeros((1, 3, 4)))
+    assert z.shape == (1, 3, 196 * 64 + 4)
+
+
+def test_dinov2_file_that_differs_is_named(tmp_path):
+    from pytest_wmrobust.models.dinowm.dinov2 import DinoV2Config, load_dinov2
+
+    cfg = DinoV2Config(depth=2, dim=64, heads=2)
+    state = hub_state_dict(cfg)
+    del state["blocks.1.ls2.gamma"]
+    torch.save(state, tmp_path / "cut.pth")
+    with pytest.raises(CheckpointError, match=r"cut.pth: weights do not fit the DinoV2Encoder.*missing \['blocks.1.ls2.gamma'\]"):
+        load_dinov2(tmp_path / "cut.pth", cfg)
+    torch.save(hub_state_dict(DinoV2Config(depth=2, dim=32, heads=2)), tmp_path / "narrow.pth")
+    with pytest.raises(CheckpointError, match=r"shape mismatches \['blocks.0.attn.proj.bias: expected \(64,\), found \(32,\)'"):
+        load_dinov2(tmp_path / "narrow.pth", cfg)
+    with pytest.raises(ValueError, match="token_dim \\(32\\) must equal encoder_dim \\(64\\)"):
+        DinoWMConfig(encoder="dinov2", encoder_dim=64, token_dim=32)

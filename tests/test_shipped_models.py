@@ -35,7 +35,7 @@ def test_lewm_cube_loads_by_name_with_its_provenance():
 @pytest.mark.slow
 def test_both_models_compare_on_cube_in_one_run(pytester):
     """``--wm=dinowm,lewm --suite=cube``: each model on the tasks it solves clean, one Table 2 in the report."""
-    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--wm=dinowm,lewm", "--suite=cube", "--wm-tasks=6",
+    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--wm=dinowm,lewm", "--suite=cube", "--wm-tasks=28,48",
                                            "--wm-conditions=delay_10", "--wm-profile=smoke", "--wm-report=out", "-n", "2")
     assert result.ret in (0, 1), result.stdout.str()[-3000:]
     report = json.loads((pytester.path / "out" / "report.json").read_text())

@@ -41,6 +41,14 @@ class DinoWMConfig:
     history: int = 3
     frameskip: int = 5
     alpha: float = 1.0  # weight of the proprioception term in the cost
+    encoder: str = "mae"  # "mae": pretrained here; "dinov2": DINOv2 weights a user supplies (token_dim = encoder_dim)
+
+    def __post_init__(self) -> None:
+        if self.encoder not in ENCODERS:
+            raise ValueError(f"unknown dinowm encoder {self.encoder!r}; allowed: {', '.join(ENCODERS)}")
+        if self.encoder == "dinov2" and self.token_dim != self.encoder_dim:
+            raise ValueError(f"a dinov2 encoder gives its raw patch tokens: token_dim ({self.token_dim}) must equal "
+                             f"encoder_dim ({self.encoder_dim})")
 
     @property
     def tokens(self) -> int:
@@ -52,6 +60,20 @@ class DinoWMConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+ENCODERS = ("mae", "dinov2")
+DINOV2_VITS14 = dict(image_size=196, patch=14, encoder_dim=384, encoder_depth=12, encoder_heads=6, token_dim=384,
+                     encoder="dinov2")  # DinoWMConfig(**DINOV2_VITS14, ...): DINO-WM's own encoder
+
+
+def make_encoder(cfg: DinoWMConfig) -> nn.Module:
+    """The frozen frame encoder the config names: (B, 3, H, W) in [-1, 1] -> (B, tokens, token_dim)."""
+    if cfg.encoder == "dinov2":
+        from .dinov2 import DinoV2Config, DinoV2Encoder
+
+        return DinoV2Encoder(DinoV2Config(cfg.image_size, cfg.patch, cfg.encoder_dim, cfg.encoder_depth, cfg.encoder_heads))
+    return PatchEncoder(cfg)
 
 
 class PatchEncoder(nn.Module):

@@ -9,7 +9,7 @@ from torch import nn
 from ..actions import NormalisedActions
 from ..pixels import check_frames, to_images
 from ..rollout import slide
-from .architecture import DinoWMConfig, PatchEncoder, Predictor
+from .architecture import DinoWMConfig, Predictor, make_encoder
 
 
 class DinoWM(NormalisedActions, nn.Module):
@@ -21,7 +21,7 @@ class DinoWM(NormalisedActions, nn.Module):
     def __init__(self, cfg: DinoWMConfig, norms: dict[str, np.ndarray] | None = None):
         super().__init__()
         self.cfg = cfg
-        self.encoder = PatchEncoder(cfg)
+        self.encoder = make_encoder(cfg)
         self.predictor = Predictor(cfg)
         self.history, self.frameskip = cfg.history, cfg.frameskip
         self.env_action_dim = cfg.action_dim // cfg.frameskip

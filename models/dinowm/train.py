@@ -27,7 +27,7 @@ from pytest_wmrobust.progress import Progress
 from pytest_wmrobust.training import Run, Windows, normalisation, provenance, write_provenance
 
 from ..pixels import to_images
-from .architecture import DinoWMConfig, MAEDecoder, PatchEncoder, mae_loss
+from .architecture import DINOV2_VITS14, DinoWMConfig, MAEDecoder, PatchEncoder, mae_loss
 from .checkpoint import save_checkpoint
 from .model import DinoWM
 
@@ -67,6 +67,16 @@ def train_encoder(data: Dataset, run: Run, cfg: DinoWMConfig, steps: int, batch:
                 run.save("encoder", {"encoder": encoder.state_dict(), "decoder": decoder.state_dict(),
                                      "opt": opt.state_dict(), "step": step, "config": cfg.to_dict()})
             bar.update(1, extra=f"loss {loss.item():.4f}")
+
+
+def import_dinov2(run: Run, path: Path, cfg: DinoWMConfig) -> None:
+    """DINO-WM's own encoder: a user's DINOv2 ViT-S/14 weights, checked and stored as the run's frozen encoder."""
+    from .dinov2 import DinoV2Config, load_dinov2
+
+    encoder = load_dinov2(path, DinoV2Config(cfg.image_size, cfg.patch, cfg.encoder_dim, cfg.encoder_depth, cfg.encoder_heads))
+    run.save("encoder", {"encoder": encoder.state_dict(), "step": 0, "config": cfg.to_dict(), "source": str(path)})
+    run.log("encoder", step=0, train_loss=float("nan"), val_loss=float("nan"))
+    print(f"encoder: DINOv2 weights from {path} ({sum(p.numel() for p in encoder.parameters()):,} parameters), frozen")
 
 
 def _latents(encoder: PatchEncoder, frames: np.ndarray, chunk: int = 1024) -> torch.Tensor:
@@ -182,15 +192,25 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--rollout", type=int, default=3, help="open-loop steps in the predictor loss (0 = teacher forcing only)")
     parser.add_argument("--out", type=Path, help="export: checkpoint file to write")
     parser.add_argument("--eval", type=Path, default=None, help="export: clean-success JSON from closed_loop --out")
+    parser.add_argument("--dinov2", type=Path, default=None,
+                        help="encoder: use this DINOv2 ViT-S/14 state dict (torch hub key names) instead of training one")
     parser.add_argument("--threads", type=int, default=None)
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
     data, run = Dataset(args.data), Run(args.run)
-    cfg = DinoWMConfig(proprio_dim=int(data.load(data.names[:1])[0].proprio.shape[1]))
+    proprio_dim = int(data.load(data.names[:1])[0].proprio.shape[1])
     if args.stage == "encoder":
-        train_encoder(data, run, cfg, args.steps or 4000, args.batch, args.lr or 1e-3)
-    elif args.stage == "predictor":
+        if args.dinov2 is not None:
+            import_dinov2(run, args.dinov2, DinoWMConfig(**DINOV2_VITS14, proprio_dim=proprio_dim))
+        else:
+            train_encoder(data, run, DinoWMConfig(proprio_dim=proprio_dim), args.steps or 4000, args.batch, args.lr or 1e-3)
+        return
+    encoder_state = run.load("encoder")
+    if encoder_state is None:
+        raise SystemExit(f"{run.root}: train (or import with --dinov2) the encoder first (no encoder.pt)")
+    cfg = DinoWMConfig(**encoder_state["config"])  # the encoder fixes the shapes the predictor is built for
+    if args.stage == "predictor":
         train_predictor(data, run, cfg, args.steps or 12000, args.batch, args.lr or 5e-4, args.rollout)
     else:
         if args.out is None:
