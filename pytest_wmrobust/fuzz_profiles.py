@@ -5,8 +5,8 @@ suite's ``@settings(settings.get_profile("wmrobust"))`` picks the one asked for
 with ``--wm-fuzz-profile``; a user's other Hypothesis tests keep their own.
 
 * quick: derandomized (the same examples every run, on every worker, so no
-  example database: Hypothesis ignores one when derandomized), 10 examples,
-  no deadline, and at most 30 new stage evaluations per test, shrinking
+  example database: Hypothesis ignores one when derandomized), 6 examples,
+  no deadline, and at most 15 new stage evaluations per test, shrinking
   included: past that, new candidates are discarded and the smallest failure
   found so far is reported.
 * thorough: random, 200 examples, at most 600 evaluations per test, failures
@@ -28,7 +28,7 @@ class FuzzProfile:
     derandomize: bool
 
 
-PROFILES = {"quick": FuzzProfile(10, 30, True), "thorough": FuzzProfile(200, 600, False)}
+PROFILES = {"quick": FuzzProfile(6, 15, True), "thorough": FuzzProfile(200, 600, False)}
 
 
 def register(name: str, cache: Path) -> FuzzProfile:

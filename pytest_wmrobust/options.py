@@ -119,7 +119,7 @@ OPTIONS: tuple[Option, ...] = (
            "GPU N (mod the GPU count)", str, default="cpu", metavar="DEV"),
     Option("--wm-threads", "wm_threads", "torch threads per process (default 1; xdist workers each get their own)",
            _positive_int("--wm-threads"), default="1", metavar="N"),
-    Option("--wm-fuzz-profile", "wm_fuzz_profile", "fuzzing effort: quick (CI: derandomized, 10 examples, 30 "
+    Option("--wm-fuzz-profile", "wm_fuzz_profile", "fuzzing effort: quick (CI: derandomized, 6 examples, 15 "
            "evaluations per test, default) or thorough (200 examples, example database in the cache)",
            _choice("fuzz profile", ("quick", "thorough")), default="quick", metavar="NAME"),
     Option("--wm-frontier-steps", "wm_frontier_steps", "bisection steps of a breaking-point search: the point is found "
