@@ -92,6 +92,49 @@ def claims(report: dict) -> list[Claim]:
     return out
 
 
+def _by_model(report: dict) -> dict[str, dict[str, dict]]:
+    out: dict[str, dict[str, dict]] = {}
+    for res in report["conditions"].values():
+        out.setdefault(res["model"], {})[res["condition"]["name"]] = res
+    return out
+
+
+def cube_claims(report: dict) -> list[Claim]:
+    """The paper's claims about its Table 2 (two models on cube), from a ``--suite=cube`` report."""
+    models = _by_model(report)
+    if not {"dinowm", "lewm"} <= set(models):
+        return []
+    d, le = models["dinowm"], models["lewm"]
+    n = {m: next(iter(r.values()))["tasks"] for m, r in models.items()}
+    out = []
+    if {"low_light", "motion_blur"} <= set(d) & set(le):
+        worst = {m: max(("low_light", "motion_blur"), key=lambda c: r[c]["stages"]["internal"]["d_repr"])
+                 for m, r in (("dinowm", d), ("lewm", le))}
+        s1 = lambda r, c: r[c]["stages"]["internal"]["d_repr"]  # noqa: E731
+        out.append(Claim("The most disruptive appearance degradation at Stage 1 depends on the model.",
+                         worst["dinowm"] != worst["lewm"],
+                         f"DINO-WM: low_light {s1(d, 'low_light'):.3g}, motion_blur {s1(d, 'motion_blur'):.3g}; LeWM: "
+                         f"low_light {s1(le, 'low_light'):.3g}, motion_blur {s1(le, 'motion_blur'):.3g} (each normalised by "
+                         "its own d_step). The paper: DINO-WM 2.46 / 4.69, LeWM 7.13 / 0.142."))
+    if "delay_10" in d and "delay_10" in le:
+        s = {m: r["delay_10"]["stages"]["internal"] for m, r in (("dinowm", d), ("lewm", le))}
+        persists = {m: v["residual"] >= 0.5 and v["median_rank"] > 1 for m, v in s.items()}
+        out.append(Claim("delay_10 persists into prediction (D5/Dcontext >= 0.5) and planner preference (median rank > 1) "
+                         "in both models.", all(persists.values()),
+                         "; ".join(f"{m}: D5/Dcontext {v['residual']:.3g}, median rank {v['median_rank']:g}, same-top "
+                                   f"{v['same_top']}/{v['n']}" for m, v in s.items())
+                         + ". The paper: 0.947 / 93.5 (DINO-WM), 0.990 / 157 (LeWM)."))
+    if len(le) >= 3:
+        orders = {stage: tuple(sorted(le, key=lambda c: -fn(le[c]))) for stage, (_, fn) in list(STAGES.items())[:3]}
+        out.append(Claim("Stage-wise heterogeneity reappears in LeWM: the conditions' order changes between stages.",
+                         len(set(orders.values())) > 1,
+                         "; ".join(f"{st}: {' > '.join(o)}" for st, o in orders.items()) + "."))
+    out.append(Claim("Each model is evaluated on the cube tasks it solves clean (the denominators differ).", None,
+                     f"clean-solved tasks: DINO-WM {n['dinowm']}, LeWM {n['lewm']} of 50 (the paper: 17 and 15). With "
+                     f"{min(n.values())} task(s) a model's numbers are anecdotes, not estimates."))
+    return out
+
+
 def markdown(report: dict, source: str) -> str:
     """The findings page."""
     found = claims(report)
@@ -102,24 +145,48 @@ def markdown(report: dict, source: str) -> str:
              f"{len(next(iter(report['conditions'].values()))['per_task']) if report['conditions'] else 0} tasks, "
              f"seed {report['seed']}, planner {report['planner']}.", "",
              f"{held} of {len(found)} claims hold here.", "", "| claim | holds here | numbers |", "|---|---|---|"]
-    for c in found:
-        verdict = {True: "yes", False: "**no**", None: "undecided"}[c.holds]
-        lines.append(f"| {c.claim} | {verdict} | {c.evidence} |")
+    lines += _rows(found)
     return "\n".join(lines) + "\n"
+
+
+def _rows(found: list[Claim]) -> list[str]:
+    verdicts = {True: "yes", False: "**no**", None: "(context)"}
+    return [f"| {c.claim} | {verdicts[c.holds]} | {c.evidence} |" for c in found]
+
+
+def cube_markdown(report: dict, source: str) -> str:
+    """The Table 2 section of the findings page."""
+    found = cube_claims(report)
+    decided = [c for c in found if c.holds is not None]
+    return "\n".join([
+        "", "## Cube: DINO-WM and LeWM (the paper's Table 2)", "",
+        f"From `{source}`: `pytest --wm=dinowm,lewm --suite=cube --wm-tasks="
+        f"{','.join(map(str, report['taskset']['tasks'] or []))}`, the union of the two models' clean-solved cube "
+        "tasks in their 50-task evaluations (`models/*/evaluations/`). Each task's clean run is independent, so the "
+        f"clean-solved subsets and every number are those of a 50-task run. Planner {report['planner']}.", "",
+        f"{sum(c.holds is True for c in decided)} of {len(decided)} claims hold here.", "",
+        "| claim | holds here | numbers |", "|---|---|---|", *_rows(found), ""])
+
+
+def _read(path: Path) -> dict:
+    try:
+        report = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise SystemExit(f"{path}: not a readable report.json ({err})") from None
+    if report.get("schema") != "pytest-wmrobust/report":
+        raise SystemExit(f"{path}: not a pytest-wmrobust report (schema {report.get('schema')!r})")
+    return report
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m pytest_wmrobust.findings", description=__doc__.splitlines()[0])
-    parser.add_argument("report", type=Path)
+    parser.add_argument("report", type=Path, help="a --suite=sensing report.json")
+    parser.add_argument("--cube", type=Path, default=None, help="a --suite=cube report.json of both models")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
-    try:
-        report = json.loads(args.report.read_text())
-    except (OSError, ValueError) as err:
-        raise SystemExit(f"{args.report}: not a readable report.json ({err})") from None
-    if report.get("schema") != "pytest-wmrobust/report":
-        raise SystemExit(f"{args.report}: not a pytest-wmrobust report (schema {report.get('schema')!r})")
-    text = markdown(report, str(args.report))
+    text = markdown(_read(args.report), str(args.report))
+    if args.cube is not None:
+        text += cube_markdown(_read(args.cube), str(args.cube))
     if args.out is None:
         print(text)
     else:

@@ -35,3 +35,11 @@ def test_bad_report_file_is_a_clear_error(tmp_path):
     bad.write_text('{"schema": "other"}')
     with pytest.raises(SystemExit, match="not a pytest-wmrobust report"):
         findings.main([str(bad)])
+
+
+def test_cube_section_decides_the_table2_claims():
+    cube = json.loads((FULL.parent.parent / "cube-report" / "report.json").read_text())
+    found = findings.cube_claims(cube)
+    assert [c.holds is not None for c in found] == [True, True, True, False]  # the last row is context
+    text = findings.cube_markdown(cube, "cube.json")
+    assert "## Cube: DINO-WM and LeWM" in text and "clean-solved tasks: DINO-WM 1, LeWM 7 of 50" in text

@@ -34,13 +34,18 @@ def test_lewm_cube_loads_by_name_with_its_provenance():
 
 @pytest.mark.slow
 def test_both_models_compare_on_cube_in_one_run(pytester):
-    """``--wm=dinowm,lewm --suite=cube``: each model on the tasks it solves clean, one Table 2 in the report."""
-    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--wm=dinowm,lewm", "--suite=cube", "--wm-tasks=28,48",
-                                           "--wm-conditions=delay_10", "--wm-profile=smoke", "--wm-report=out", "-n", "2")
+    """``--wm=dinowm,lewm --suite=cube``: each model on the tasks it solves clean, one Table 2 in the report.
+
+    Cube tasks 28 and 38: in the shipped evaluations (paper planner) LeWM solves 28 and not 38, DINO-WM 38 and not 28.
+    """
+    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--wm=dinowm,lewm", "--suite=cube", "--wm-tasks=28,38",
+                                           "--wm-conditions=delay_10", "--wm-report=out", "-n", "2")
     assert result.ret in (0, 1), result.stdout.str()[-3000:]
     report = json.loads((pytester.path / "out" / "report.json").read_text())
     assert set(report["models"]) == {"dinowm", "lewm"} and report["env"] == "cube"
     assert list(report["conditions"]) == ["dinowm/delay_10", "lewm/delay_10"]
+    solved = {key: [row["task"] for row in res["per_task"]] for key, res in report["conditions"].items()}
+    assert solved == {"dinowm/delay_10": ["cube-038"], "lewm/delay_10": ["cube-028"]}  # per-model denominators
     for res in report["conditions"].values():
         assert res["clean_solved_only"] and all(row["clean"]["success"] for row in res["per_task"])
     result.stdout.fnmatch_lines(["*by model (the paper's Table 2 layout*", "*dinowm*delay_10*", "*lewm*delay_10*"])
