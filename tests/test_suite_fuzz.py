@@ -1,7 +1,7 @@
 """The fuzz and frontier suites on the shipped model: failures shrink to their boundary, bisection matches a
 dense sweep, and the quick profile repeats exactly with and without xdist.
 
-Thresholds are set so that only Stage 1 of low_light can fail (``repr_max`` 0.5,
+Thresholds are set so that only Stage 1 of low_light can fail (``repr_max`` 0.3,
 the others unreachable); one task and the smoke planner keep runs short.
 """
 
@@ -21,7 +21,7 @@ THRESHOLDS = """
 residual_max = 1000.0
 same_top_min = 0.0
 [tool.wmrobust.conditions.low_light]
-repr_max = 0.5
+repr_max = 0.3
 """
 
 
@@ -36,11 +36,11 @@ def run(pytester, suite, report, *extra):
 def test_a_failing_threshold_shrinks_to_the_bisected_boundary_and_repeats_under_xdist(pytester):
     result, serial = run(pytester, "fuzz", "serial", "-n", "0", "-k", "drawn")
     result.assert_outcomes(failed=1)
-    result.stdout.fnmatch_lines(["*low_light(gain=*) on scene-drawer-000: representation d_repr = * (threshold 0.5)*",
+    result.stdout.fnmatch_lines(["*low_light(gain=*) on scene-drawer-000: representation d_repr = * (threshold 0.3)*",
                                  "*examples = [[]{condition = \"low_light\", task = 0, gain = *}[]]*"])
     (found,) = serial["fuzz"]
     shrunk = found["params"]["gain"]
-    assert found["failed"]["representation"]["value"] >= 0.5
+    assert found["failed"]["representation"]["value"] >= 0.3
 
     _, bisected = run(pytester, "frontier", "frontier", "-n", "0", "--wm-frontier-steps=6")
     (point,) = [f for f in bisected["frontier"] if f["stage"] == "representation"]
@@ -71,7 +71,7 @@ def test_bad_kept_example_is_a_clear_usage_error(pytester):
 
 def test_bisection_agrees_with_a_dense_sweep_on_the_shipped_model(tmp_path):
     session = WmSession(RunSettings(wm="dinowm", suite=None, seed=0, tasks=2, profile="smoke"), tmp_path)
-    sev, tau = SEVERITIES["low_light"], 0.5
+    sev, tau = SEVERITIES["low_light"], 0.3
 
     def evaluate(params):
         shift = max(session.probe.representation("low_light", params, i) for i in range(2))
