@@ -25,7 +25,6 @@ class Severity:
     mild: float
     severe: float
     fixed: dict[str, Any] = field(default_factory=dict)
-    why: str = ""
 
     def value(self, s: float) -> float | int:
         """The parameter value at severity ``s`` in [0, 1] (rounded to the parameter's integer or odd grid)."""
@@ -51,24 +50,17 @@ class Severity:
         default = next(p.default for p in degradations.specs(self.condition) if p.name == self.param)
         return self.of({self.param: default})
 
-    @property
-    def grid(self) -> int | None:
-        """Number of distinct values for integer parameters (bisection stops there), None for real ones."""
-        spec = {p.name: p for p in degradations.specs(self.condition)}[self.param]
-        if spec.odd:
-            return int(abs(self.severe - self.mild)) // 2
-        return int(abs(self.severe - self.mild)) if spec.integer else None
-
 
 SEVERITIES: dict[str, Severity] = {s.condition: s for s in (
     Severity("low_light", "gain", 1.0, 0.0),
     Severity("overexposure", "factor", 1.0, 10.0),
     Severity("motion_blur", "kernel", 1, 63, {"angle": 0.0}),
-    Severity("transient_occlusion", "size", 1, 224, {"p": 1.0}, "p pinned to 1: every segment occluded"),
+    Severity("transient_occlusion", "size", 1, 224, {"p": 1.0}),  # p pinned to 1: every segment occluded
     Severity("water_drop", "coverage", 0.0, 0.6),
     Severity("frame_loss", "p", 0.0, 1.0),
     Severity("substitution_prior", "p", 0.0, 1.0),
     Severity("substitution_current", "p", 0.0, 1.0),
-    Severity("delay_5", "steps", 0, 30, why="up to the 30-step pre-roll; beyond it the stream repeats its oldest frame"),
-    Severity("delay_10", "steps", 0, 30, why="up to the 30-step pre-roll; beyond it the stream repeats its oldest frame"),
+    # delays up to the 30-step pre-roll: beyond it the first window can only repeat the oldest frame
+    Severity("delay_5", "steps", 0, 30),
+    Severity("delay_10", "steps", 0, 30),
 )}

@@ -21,7 +21,7 @@ def test_every_condition_has_a_valid_severity_from_identity_to_severe():
 
 def test_severity_rounds_to_the_parameter_grid_and_rejects_out_of_range():
     blur = SEVERITIES["motion_blur"]
-    assert blur.value(0.5) % 2 == 1 and blur.grid == 31
+    assert blur.value(0.5) % 2 == 1 and blur.value(0.5) == 33
     assert isinstance(SEVERITIES["delay_5"].value(0.37), int)
     with pytest.raises(ValueError, match=r"severity 1.5 is out of range; valid: numbers in \[0, 1\]"):
         blur.value(1.5)
