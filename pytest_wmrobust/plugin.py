@@ -32,6 +32,8 @@ def pytest_configure(config: pytest.Config) -> None:
         table = thresholds.load(config.rootpath)
     except thresholds.ThresholdError as err:
         raise pytest.UsageError(str(err)) from None
+    if isinstance(settings.tasks, tuple):
+        _check_task_numbers(settings)
     gate = _gate(settings) if settings.compare is not None else None
     config.stash[SETTINGS] = settings
     config.stash[RUN.state] = RunState(settings, table, gate)
@@ -50,6 +52,16 @@ def pytest_configure(config: pytest.Config) -> None:
         config.option.dist = "loadgroup"
     if settings.suite is not None:
         _collect_suite(config, settings.suite)
+
+
+def _check_task_numbers(settings) -> None:  # noqa: ANN001 - RunSettings
+    """Task numbers past the end of the task set are a usage error now, not an error in every test later."""
+    from . import tasks
+
+    n = len(tasks.load(settings.env))
+    bad = [i for i in settings.tasks if i >= n]
+    if bad:
+        raise pytest.UsageError(f"--wm-tasks: task number(s) {bad} out of range; the {settings.env} set has 0..{n - 1}")
 
 
 def _gate(settings):  # noqa: ANN001, ANN202 - RunSettings -> (baseline report, rules)

@@ -73,11 +73,7 @@ class WmSession:
     def tasks(self) -> list:
         """The run's tasks: all, the first N, or the numbered ones (``--wm-tasks``)."""
         pick = self.settings.tasks
-        if isinstance(pick, tuple):
-            n = len(self.taskset)
-            bad = [i for i in pick if i >= n]
-            if bad:
-                raise ValueError(f"--wm-tasks: task number(s) {bad} out of range; the {self.settings.env} set has 0..{n - 1}")
+        if isinstance(pick, tuple):  # in range: checked when the run starts
             return [self.taskset.tasks[i] for i in pick]
         return self.taskset.tasks[: pick or len(self.taskset)]
 

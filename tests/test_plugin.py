@@ -39,6 +39,11 @@ def test_inert_without_wm(pytester):
         (["--wm=dinowm", "--suite=nosuchsuite"], "*--suite: unknown suite 'nosuchsuite'; allowed: *"),
         (["--wm=dinowm", "--wm-seed=minus"], "*--wm-seed: seed must be a non-negative integer, got 'minus'*"),
         (["--suite=sensing"], "*--suite=sensing needs --wm to name the world model under test*"),
+        (["--wm=dinowm,dinowm"], "*--wm: --wm=dinowm,dinowm: a model is named twice*"),
+        (["--wm=dinowm", "--wm-tasks=3,3"], "*--wm-tasks: --wm-tasks '3,3' names a task twice*"),
+        (["--wm=dinowm", "--wm-tasks=3,50"], "*--wm-tasks: task number(s) [[]50[]] out of range; the scene-drawer set has 0..49*"),
+        (["--wm=dinowm,lewm", "--wm-checkpoint=x.pt"], "*--wm-checkpoint names one model's weights*"),
+        (["--wm=dinowm", "--wm-fuzz-profile=slow"], "*--wm-fuzz-profile: unknown fuzz profile 'slow'; allowed: quick, thorough*"),
     ],
 )
 def test_bad_values_are_usage_errors(pytester, args, message):
