@@ -56,7 +56,7 @@ def check_state_dict(path: Path, model: nn.Module, found: dict[str, torch.Tensor
     missing, extra = sorted(expected.keys() - shapes.keys()), sorted(shapes.keys() - expected.keys())
     wrong = [f"{k}: expected {expected[k]}, found {shapes[k]}" for k in sorted(expected.keys() & shapes.keys())
              if expected[k] != shapes[k]]
-    raise CheckpointError(f"{path}: weights do not fit the {type(model).__name__} architecture {model.cfg}; "
+    raise CheckpointError(f"{path}: weights do not fit the {type(model).__name__} architecture {getattr(model, 'cfg', '')}; "
                           f"missing {missing[:5]}, unexpected {extra[:5]}, shape mismatches {wrong[:5]}")
 
 

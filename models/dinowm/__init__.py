@@ -19,9 +19,25 @@ def shipped_checkpoint(env: str) -> Path:
 
 
 def load(env: str, checkpoint: Path | None = None, device: str = "cpu"):  # noqa: ANN201 - DinoWM, imported lazily
-    """The DINO-WM for ``env``: shipped weights, or ``checkpoint`` (a file of ours)."""
+    """The DINO-WM for ``env``: shipped weights, a file of ours, or an official run folder (``hydra.yaml`` inside).
+
+    An official folder needs DINOv2 ViT-S/14 weights: ``dinov2_vits14.pth`` in the folder, or the file named by
+    the environment variable ``WMROBUST_DINOV2``.
+    """
     from .checkpoint import load_checkpoint
 
+    if checkpoint is not None and (checkpoint / "hydra.yaml").is_file():
+        import os
+
+        from .official import load_run_folder
+
+        dinov2 = checkpoint / "dinov2_vits14.pth"
+        if not dinov2.is_file():
+            dinov2 = Path(os.environ.get("WMROBUST_DINOV2", dinov2))
+        if not dinov2.is_file():
+            raise CheckpointError(f"{checkpoint}: an official DINO-WM run needs DINOv2 ViT-S/14 weights: put "
+                                  "dinov2_vits14.pth in the folder or name the file in WMROBUST_DINOV2")
+        return load_run_folder(checkpoint, dinov2, device)
     path = checkpoint if checkpoint is not None else shipped_checkpoint(env)
     if checkpoint is None and not path.exists():
         shipped = sorted(p.stem for p in HERE.glob("*.pt"))
