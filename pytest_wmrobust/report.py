@@ -179,7 +179,8 @@ def recovery_lines(report: dict) -> list[str]:
     lines = []
     for r in report["recovery"]:
         s = r["summary"]
-        lines.append(f"{r['condition']}: restored plan nearer the clean one in {s['toward_clean']}/{s['pairs']} pairs "
+        who = f"{r['model']} " if len(report["models"]) > 1 else ""
+        lines.append(f"{who}{r['condition']}: restored plan nearer the clean one in {s['toward_clean']}/{s['pairs']} pairs "
                      f"({s['tasks']} tasks); median decrease of the distance to the clean plan: first action "
                      f"{s['median_decrease_first_action']:+.1%}, whole sequence {s['median_decrease_sequence']:+.1%}")
     return lines
