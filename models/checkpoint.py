@@ -22,6 +22,14 @@ from pytest_wmrobust.wm import CheckpointError, file_digest
 VERSION = 1
 
 
+def shipped(path: Path, model: str, env: str) -> Path:
+    """``path``, the shipped weights of ``model`` for ``env``; ``CheckpointError`` naming what is shipped if absent."""
+    if not path.exists():
+        names = sorted(p.stem for p in path.parent.glob("*.pt"))
+        raise CheckpointError(f"no shipped {model} weights for env {env!r} ({path} missing); shipped: {names or 'none'}")
+    return path
+
+
 def save_checkpoint(model: nn.Module, path: Path, provenance: dict, fmt: str, dtype: torch.dtype | None = None) -> Path:
     """Write ``model`` (config, weights, normalisation, provenance) atomically to ``path``.
 

@@ -117,10 +117,7 @@ def terminal_table(report: dict) -> str:
     """Everything the run measured, as plain text: stage table, fuzz failures, breaking points."""
     lines: list[str] = []
     if report["conditions"]:
-        table = [HEADER, *rows(report)]
-        widths = [max(len(r[i]) for r in table) for i in range(len(HEADER))]
-        lines += ["  ".join(cell.ljust(w) for cell, w in zip(r, widths)).rstrip() for r in table]
-        lines.insert(1, "  ".join("-" * w for w in widths))
+        lines += _text_table(HEADER, rows(report))
     lines += _findings_text(report)
     clean = report["clean_runs"]
     lines.append(f"model {report['model']['spec']} ({(report['model']['digest'] or '')[:12]}), env {report['env']}, "
@@ -211,11 +208,13 @@ def wants_table2(report: dict) -> bool:
     return len(report["models"]) > 1 or any(r.get("clean_solved_only") for r in report["conditions"].values())
 
 
-def _text_table(header: list[str], body: list[list[str]], indent: str = "") -> list[str]:
+def _text_table(header: list[str], body: list[list[str]], indent: str = "", rule: bool = True) -> list[str]:
+    """Aligned columns, a rule under the header unless ``rule`` is False."""
     table = [header, *body]
     widths = [max(len(r[i]) for r in table) for i in range(len(header))]
     lines = [indent + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in table]
-    lines.insert(1, indent + "  ".join("-" * w for w in widths))
+    if rule:
+        lines.insert(1, indent + "  ".join("-" * w for w in widths))
     return lines
 
 
@@ -240,10 +239,8 @@ def _findings_text(report: dict) -> list[str]:
             lines.append(f"  {d['condition']} task {d['task']}: D_repr {d['d_repr_milder']:.3g} at "
                          f"{_params(d['milder'])} -> {d['d_repr_harsher']:.3g} at {_params(d['harsher'])}")
     if report["frontier"]:
-        table = [FRONTIER_HEADER, *frontier_rows(report)]
-        widths = [max(len(r[i]) for r in table) for i in range(len(FRONTIER_HEADER))]
         lines.append("breaking points (mildest failing setting per stage; margin: beyond the paper's setting):")
-        lines += ["  " + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in table]
+        lines += _text_table(FRONTIER_HEADER, frontier_rows(report), "  ", rule=False)
     return lines
 
 

@@ -64,6 +64,16 @@ def normalisation(episodes: list[Episode], frameskip: int = 5) -> dict[str, np.n
     }
 
 
+def warmup_cosine(lr: float, step: int, steps: int, warmup: int) -> float:
+    """The learning rate at ``step``: linear warm-up over ``warmup`` steps, then cosine decay to 0 at ``steps``."""
+    return float(lr * min(1.0, (step + 1) / warmup) * 0.5 * (1 + np.cos(np.pi * step / steps)))
+
+
+def set_lr(opt: torch.optim.Optimizer, lr: float) -> None:
+    for group in opt.param_groups:
+        group["lr"] = lr
+
+
 class Run:
     """A training run folder: resumable state, loss log and a progress line."""
 

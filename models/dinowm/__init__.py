@@ -24,6 +24,7 @@ def load(env: str, checkpoint: Path | None = None, device: str = "cpu"):  # noqa
     An official folder needs DINOv2 ViT-S/14 weights: ``dinov2_vits14.pth`` in the folder, or the file named by
     the environment variable ``WMROBUST_DINOV2``.
     """
+    from ..checkpoint import shipped
     from .checkpoint import load_checkpoint
 
     if checkpoint is not None and (checkpoint / "hydra.yaml").is_file():
@@ -38,8 +39,4 @@ def load(env: str, checkpoint: Path | None = None, device: str = "cpu"):  # noqa
             raise CheckpointError(f"{checkpoint}: an official DINO-WM run needs DINOv2 ViT-S/14 weights: put "
                                   "dinov2_vits14.pth in the folder or name the file in WMROBUST_DINOV2")
         return load_run_folder(checkpoint, dinov2, device)
-    path = checkpoint if checkpoint is not None else shipped_checkpoint(env)
-    if checkpoint is None and not path.exists():
-        shipped = sorted(p.stem for p in HERE.glob("*.pt"))
-        raise CheckpointError(f"no shipped dinowm weights for env {env!r} ({path} missing); shipped: {shipped or 'none'}")
-    return load_checkpoint(path, device)
+    return load_checkpoint(checkpoint if checkpoint is not None else shipped(shipped_checkpoint(env), "dinowm", env), device)

@@ -24,7 +24,7 @@ import torch.nn.functional as F
 
 from pytest_wmrobust.data import Dataset
 from pytest_wmrobust.progress import Progress
-from pytest_wmrobust.training import Run, Windows, normalisation, provenance, write_provenance
+from pytest_wmrobust.training import Run, Windows, normalisation, provenance, set_lr, warmup_cosine, write_provenance
 
 from ..pixels import to_images
 from .architecture import DINOV2_VITS14, DinoWMConfig, MAEDecoder, PatchEncoder, mae_loss
@@ -46,13 +46,11 @@ def train_encoder(data: Dataset, run: Run, cfg: DinoWMConfig, steps: int, batch:
         decoder.load_state_dict(state["decoder"])
         opt.load_state_dict(state["opt"])
         step = state["step"]
-    sched = lambda s: float(lr * min(1.0, (s + 1) / 200) * 0.5 * (1 + np.cos(np.pi * s / steps)))  # noqa: E731
     with Progress(steps, "steps", "encoder (MAE)", done=step) as bar:
         while step < steps:
             rng = np.random.default_rng([1, step])
             images = to_images(train[rng.integers(0, len(train), batch)], cfg.image_size)
-            for g in opt.param_groups:
-                g["lr"] = sched(step)
+            set_lr(opt, warmup_cosine(lr, step, steps, warmup=200))
             encoder.train(), decoder.train()
             loss = mae_loss(encoder, decoder, images, 0.5, torch.Generator().manual_seed(step))
             opt.zero_grad()
@@ -134,11 +132,9 @@ def train_predictor(data: Dataset, run: Run, cfg: DinoWMConfig, steps: int, batc
         model.predictor.load_state_dict(state["predictor"])
         opt.load_state_dict(state["opt"])
         step = state["step"]
-    sched = lambda s: float(lr * min(1.0, (s + 1) / 300) * 0.5 * (1 + np.cos(np.pi * s / steps)))  # noqa: E731
     with Progress(steps, "steps", "predictor", done=step) as bar:
         while step < steps:
-            for g in opt.param_groups:
-                g["lr"] = sched(step)
+            set_lr(opt, warmup_cosine(lr, step, steps, warmup=300))
             model.predictor.train()
             loss = predictor_loss(model, *train.batch(np.random.default_rng([2, step]), batch), rollout)
             opt.zero_grad()

@@ -9,8 +9,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pytest_wmrobust.wm import CheckpointError
-
 HERE = Path(__file__).parent
 
 
@@ -21,10 +19,7 @@ def shipped_checkpoint(env: str) -> Path:
 
 def load(env: str, checkpoint: Path | None = None, device: str = "cpu"):  # noqa: ANN201 - LeWM, imported lazily
     """The LeWM for ``env``: shipped weights, a checkpoint file of ours, or a stable-worldmodel folder."""
+    from ..checkpoint import shipped
     from .checkpoint import load_checkpoint
 
-    path = checkpoint if checkpoint is not None else shipped_checkpoint(env)
-    if checkpoint is None and not path.exists():
-        shipped = sorted(p.stem for p in HERE.glob("*.pt"))
-        raise CheckpointError(f"no shipped lewm weights for env {env!r} ({path} missing); shipped: {shipped or 'none'}")
-    return load_checkpoint(path, device)
+    return load_checkpoint(checkpoint if checkpoint is not None else shipped(shipped_checkpoint(env), "lewm", env), device)

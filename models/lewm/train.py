@@ -22,7 +22,7 @@ import torch.nn.functional as F
 
 from pytest_wmrobust.data import Dataset
 from pytest_wmrobust.progress import Progress
-from pytest_wmrobust.training import Run, Windows, normalisation, provenance, write_provenance
+from pytest_wmrobust.training import Run, Windows, normalisation, provenance, set_lr, warmup_cosine, write_provenance
 
 from .checkpoint import save_checkpoint
 from .architecture import LeWMConfig, sigreg
@@ -64,11 +64,9 @@ def fit(data: Dataset, run: Run, cfg: LeWMConfig, steps: int, batch: int, lr: fl
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["opt"])
         step = state["step"]
-    sched = lambda s: float(lr * min(1.0, (s + 1) / 300) * 0.5 * (1 + np.cos(np.pi * s / steps)))  # noqa: E731
     with Progress(steps, "steps", "lewm (end to end)", done=step) as bar:
         while step < steps:
-            for g in opt.param_groups:
-                g["lr"] = sched(step)
+            set_lr(opt, warmup_cosine(lr, step, steps, warmup=300))
             model.train()
             _, frames, _, actions = train.batch(np.random.default_rng([3, step]), batch)
             terms = losses(model, frames, (torch.from_numpy(actions) - mean) / std, rollout,
