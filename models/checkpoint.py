@@ -47,6 +47,9 @@ def save_checkpoint(model: nn.Module, path: Path, provenance: dict, fmt: str, dt
 
 def read_blob(path: Path, device: str = "cpu") -> Any:
     """``torch.load(weights_only=True)`` of ``path``, or ``CheckpointError`` naming the file."""
+    if path.is_dir():
+        raise CheckpointError(f"checkpoint {path} is a folder, but holds neither an official DINO-WM run (hydra.yaml) "
+                              "nor a stable-worldmodel LeWM (config.json + weights); give a checkpoint file or such a folder")
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} does not exist")
     try:
@@ -84,5 +87,7 @@ def load_checkpoint(path: Path, fmt: str, config_cls: type, model_cls: type, dev
     check_state_dict(path, model, blob["state_dict"], skip=model_cls.NORMS)
     model.load_state_dict(blob["state_dict"], strict=False)
     model.provenance = blob.get("provenance", {})
+    data = model.provenance.get("data") if isinstance(model.provenance, dict) else None
+    model.trained_env = data.get("env") if isinstance(data, dict) else None  # checked against the run's env on load
     model.digest = file_digest(path)
     return model.eval()

@@ -51,8 +51,21 @@ class Episode:
     first_call: FirstCall | None = None
 
     def to_dict(self) -> dict:
-        keys = ("task", "condition", "success", "success_step", "terminal_error_mm", "steps", "plans")
-        return {k: getattr(self, k) for k in keys} | {"plan_seconds": self.plan_seconds, "exposure": self.exposure}
+        return {k: getattr(self, k) for k in RECORD} | {"plan_seconds": self.plan_seconds, "exposure": self.exposure}
+
+    @staticmethod
+    def is_record(d: dict) -> bool:
+        """Is ``d`` a whole ``to_dict()`` record with the right types (a cache entry is checked before it is used)?"""
+        number = (int, float)
+        return (set(d) == {*RECORD, "plan_seconds", "exposure"} and isinstance(d["task"], str)
+                and isinstance(d["condition"], str) and isinstance(d["success"], bool)
+                and (d["success_step"] is None or type(d["success_step"]) is int)
+                and isinstance(d["terminal_error_mm"], number) and not isinstance(d["terminal_error_mm"], bool)
+                and type(d["steps"]) is int and type(d["plans"]) is int and isinstance(d["plan_seconds"], list)
+                and isinstance(d["exposure"], dict))
+
+
+RECORD = ("task", "condition", "success", "success_step", "terminal_error_mm", "steps", "plans")
 
 
 def planning_seed(run_seed: int, task: Task, call: int) -> int:
@@ -93,9 +106,8 @@ class Agent:
         """The sensing stream filled with the re-rendered pre-roll, and the action log, at the task's start state."""
         stream = SensingStream(condition, seed=run_seed, history=self.model.history, frameskip=self.model.frameskip,
                                task_id=task.id)
-        for state in task.preroll_states:
-            stream.push(*self.render(state))
-        self.env.reset_to(task.start_state)
+        rendered = [self.render(state) for state in task.preroll_states]  # the last is the start state
+        stream.prefill(np.stack([f for f, _ in rendered]), np.stack([p for _, p in rendered]))
         return stream, [np.asarray(a, np.float32) for a in task.preroll_actions]
 
     def first_call(self, task: Task, condition: Condition | None, run_seed: int, goal: torch.Tensor) -> FirstCall:

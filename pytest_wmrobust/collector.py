@@ -22,7 +22,7 @@ class Collector:
         self.checks: list[dict] = []
         self.findings: dict[str, list[dict]] = {}  # fuzz failures, directional reversals, breaking points
         self.runs: dict[str, dict] = {}  # per model: digest, planner, d_step, ...
-        self.clean = {"computed": 0, "reused": 0}
+        self.clean = {"computed": 0, "reused": 0, "rejected": 0}
         self._sent: set[str] = set()
         self.is_worker = hasattr(config, "workerinput")
         self.comparisons: list = []
@@ -63,12 +63,11 @@ class Collector:
         if "run" in payload:
             self.runs[payload["run"]["model"]] = payload["run"]
 
-    @pytest.hookimpl(wrapper=True)
-    def pytest_runtestloop(self, session: pytest.Session):  # noqa: ANN201
-        """After every test: the release gate; a regression fails the run through pytest's exit status."""
-        outcome = yield
-        if self.is_worker or self.state.gate is None or not self.results:
-            return outcome
+    gate_error: str | None = None
+    gate_notes: list[str] = []
+
+    def _run_gate(self) -> bool:
+        """Compare with the baseline; True when the gate fails (a regression, or nothing comparable)."""
         from . import gate
         from .report import build_report
 
@@ -77,26 +76,37 @@ class Collector:
         differ = gate.mismatches(current, baseline)
         if differ and not self.state.settings.compare_force:
             self.gate_error = f"baseline ran other settings: {'; '.join(differ)} (--wm-compare-force to compare anyway)"
-            session.testsfailed += 1
-            return outcome
-        self.comparisons = gate.compare(current, baseline, rules)
-        if any(c.regressed for c in self.comparisons):
-            session.testsfailed += 1
-        return outcome
+            return True
+        self.gate_notes = gate.one_sided(current, baseline)
+        try:
+            self.comparisons = gate.compare(current, baseline, rules)
+        except gate.GateError as err:
+            self.gate_error = str(err)
+            return True
+        return any(c.regressed for c in self.comparisons)
 
-    gate_error: str | None = None
-
-    def pytest_sessionfinish(self, session: pytest.Session) -> None:
+    def pytest_sessionfinish(self, session: pytest.Session, exitstatus: int) -> None:
+        """Workers hand over their cache counts; the controller gates, sets the exit status and writes the report."""
         counts = self._own_clean_counts()
         if self.is_worker:
             self.config.workeroutput["wmrobust_clean"] = counts
             return
         for key in self.clean:
             self.clean[key] += counts[key]
+        self.interrupted = exitstatus == pytest.ExitCode.INTERRUPTED
+        if self.state.gate is not None and not self.interrupted:
+            failed = self._run_gate() if self.results else True
+            if not self.results:
+                self.gate_error = "release gate: this run measured no condition, so there is nothing to compare"
+            if failed and session.exitstatus == pytest.ExitCode.OK:
+                session.exitstatus = pytest.ExitCode.TESTS_FAILED  # the gate's verdict, as syrupy sets its own
         if self.state.settings.report is not None and self.has_results:
             from .report import build_report, write_reports
 
-            write_reports(build_report(self), self.state.settings.report)
+            self.report_folder = write_reports(build_report(self), self.state.settings.report)
+
+    interrupted = False
+    report_folder = None
 
     @pytest.hookimpl(optionalhook=True)
     def pytest_configure_node(self, node) -> None:  # noqa: ANN001 - xdist's WorkerController
@@ -110,18 +120,23 @@ class Collector:
                 self.clean[key] += counts[key]
 
     def pytest_terminal_summary(self, terminalreporter) -> None:  # noqa: ANN001
-        if self.is_worker or not self.has_results:
+        if self.is_worker:
             return
-        from .report import build_report, terminal_table
+        if self.has_results:
+            from .report import build_report, terminal_table
 
-        terminalreporter.write_sep("=", "wmrobust: stage-wise sensing robustness")
-        terminalreporter.write_line(terminal_table(build_report(self)))
-        if self.state.gate is not None:
+            terminalreporter.write_sep("=", "wmrobust: stage-wise sensing robustness")
+            terminalreporter.write_line(terminal_table(build_report(self)))
+        if self.state.gate is not None and not self.interrupted:
             from .gate import table
 
             regressed = any(c.regressed for c in self.comparisons) or self.gate_error
             terminalreporter.write_sep("=", "wmrobust: release gate", red=bool(regressed), green=not regressed)
-            terminalreporter.write_line(self.gate_error or table(self.comparisons, self.state.settings.compare))
+            terminalreporter.write_line(self.gate_error or table(self.comparisons, self.state.settings.compare,
+                                                                 self.gate_notes))
+        if self.report_folder is not None and self.report_folder != self.state.settings.report:
+            terminalreporter.write_line(f"wmrobust: run interrupted; its partial report is in {self.report_folder} "
+                                        f"(the complete report in {self.state.settings.report} is kept)", yellow=True)
 
     @property
     def run(self) -> dict:
@@ -133,10 +148,11 @@ class Collector:
         return bool(self.results or self.findings)
 
     def _own_clean_counts(self) -> dict:
-        counts = {"computed": 0, "reused": 0}
+        counts = {"computed": 0, "reused": 0, "rejected": 0}
         for session in self.state.sessions.values():  # only the sessions this process built
             cache = session.__dict__.get("clean_cache")
             if cache is not None:
                 counts["computed"] += cache.computed
                 counts["reused"] += cache.reused
+                counts["rejected"] += len(cache.rejected)
         return counts

@@ -4,7 +4,7 @@ For a condition with a scalar severity (:mod:`.severity`), each stage check is
 evaluated on the run's fixed tasks at severity 0 (identity) and 1 (most
 severe), then bisected ``steps`` times between the last passing and the first
 failing severity: the breaking point is known to within ``2**-steps`` of the
-searched range (or to the parameter's integer grid), for at most ``steps + 2``
+searched range (or to the parameter's integer grid), for at most ``steps + 3``
 evaluations per stage, shared between stages. Bisection assumes one crossing;
 ``sweep`` evaluates a dense grid to check that assumption.
 """
@@ -14,9 +14,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Callable
 
+from .checks import StageCheck
 from .severity import Severity
 
-Checks = dict[str, tuple[str, float, float, bool]]  # stage -> (metric, value, threshold, passed)
+Checks = dict[str, StageCheck]  # internal stage -> its check
 
 
 @dataclass
@@ -74,14 +75,14 @@ def search(severity: Severity, evaluate: Callable[[dict], Checks], steps: int = 
     result = {}
     for stage in at(0.0):
         lo, hi = 0.0, 1.0
-        fails_at_identity, holds_everywhere = not at(lo)[stage][3], at(hi)[stage][3]
+        fails_at_identity, holds_everywhere = not at(lo)[stage].passed, at(hi)[stage].passed
         if not (fails_at_identity or holds_everywhere):
             for _ in range(steps):
                 mid = (lo + hi) / 2
                 if severity.value(mid) in (severity.value(lo), severity.value(hi)):
                     break  # integer grid: lo and hi are neighbours
-                lo, hi = (mid, hi) if at(mid)[stage][3] else (lo, mid)
-        metric, _, threshold, _ = at(0.0)[stage]
+                lo, hi = (mid, hi) if at(mid)[stage].passed else (lo, mid)
+        metric, threshold = at(0.0)[stage].metric, at(0.0)[stage].threshold
         width = abs(severity.value(hi) - severity.value(lo))
         result[stage] = Frontier(
             severity.condition, stage, metric, threshold, severity.param,
@@ -98,7 +99,8 @@ def search(severity: Severity, evaluate: Callable[[dict], Checks], steps: int = 
 
 
 def _points(severity: Severity, seen: dict, stage: str) -> list[dict]:
-    rows = [{"value": v, "severity": severity.of({severity.param: v}), "metric": checks[stage][1], "passed": checks[stage][3]}
+    rows = [{"value": v, "severity": severity.of({severity.param: v}), "metric": checks[stage].value,
+             "passed": checks[stage].passed}
             for v, checks in seen.items()]
     return sorted(rows, key=lambda r: r["severity"])
 

@@ -5,13 +5,16 @@
 
 A rule ``metric=LIMIT`` fails the run when the metric worsens by more than LIMIT
 (absolute), ``metric=LIMIT%`` by more than LIMIT percent of the baseline value.
-"Worse" is up for shifts and ranks, down for same-top and success. Runs on other
-tasks or settings are refused unless ``--wm-compare-force``.
+"Worse" is up for shifts and ranks, down for same-top and success; a NaN on
+either side is a regression. Runs on other tasks, settings or numeric stacks
+are refused unless ``--wm-compare-force``; a model, condition or metric on one
+side only is listed, and a gate with nothing to compare is an error, not a pass.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,7 +28,7 @@ METRICS: dict[str, tuple[str, str, str]] = {
     "dsr": ("outcome", "dsr", "down"),
 }
 DEFAULT_RULES = "residual=0.1,same_top_fraction=0.1,sr_degraded=0.1"
-IDENTITY = ("env", "seed", "planner", "taskset")  # what must match for numbers to be comparable
+IDENTITY = ("env", "seed", "planner", "taskset", "numerics")  # what must match for numbers to be comparable
 
 
 class GateError(ValueError):
@@ -58,6 +61,8 @@ def parse_rules(text: str) -> list[Rule]:
             limit = float(value.strip().rstrip("%"))
         except ValueError:
             raise GateError(f"--wm-compare-fail: limit {value!r} of {metric.strip()} is not a number") from None
+        if not math.isfinite(limit):
+            raise GateError(f"--wm-compare-fail: limit of {metric.strip()} must be a finite number >= 0, got {value.strip()}")
         if limit < 0:
             raise GateError(f"--wm-compare-fail: limit of {metric.strip()} must be >= 0, got {limit:g}")
         rules.append(Rule(metric.strip(), limit, relative))
@@ -67,22 +72,53 @@ def parse_rules(text: str) -> list[Rule]:
 
 
 def load_baseline(path: Path) -> dict:
+    """The baseline report at ``path``, checked to hold every field the gate reads; ``GateError`` naming the first gap."""
     from .report import SCHEMA, SCHEMA_VERSION
 
     try:
-        report = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise GateError(f"--wm-compare {path}: cannot read a report ({err})") from None
+        report = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise GateError(f"--wm-compare {path}: cannot read a report ({type(err).__name__}: {err})") from None
+    if not isinstance(report, dict):
+        raise GateError(f"--wm-compare {path}: a report is a JSON object, this file holds a {type(report).__name__}")
     if report.get("schema") != SCHEMA or report.get("version") != SCHEMA_VERSION:
         raise GateError(f"--wm-compare {path}: not a {SCHEMA} v{SCHEMA_VERSION} report "
                         f"(schema {report.get('schema')!r}, version {report.get('version')!r})")
+    for key in ("taskset", "conditions"):
+        if not isinstance(report.get(key), dict):
+            raise GateError(f"--wm-compare {path}: {key!r} must be an object, found {report.get(key)!r}")
+    for name, res in report["conditions"].items():
+        stages = res.get("stages") if isinstance(res, dict) else None
+        for metric, (section, key, _) in METRICS.items():
+            block = stages.get(section) if isinstance(stages, dict) else None
+            value = block.get(key) if isinstance(block, dict) else None
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise GateError(f"--wm-compare {path}: conditions.{name}.stages.{section}.{key} ({metric}) must be a "
+                                f"number, found {value!r}")
     return report
 
 
 def mismatches(current: dict, baseline: dict) -> list[str]:
-    """Settings that differ between two reports (each makes the comparison meaningless)."""
-    return [f"{key}: baseline {baseline.get(key)!r}, this run {current.get(key)!r}" for key in IDENTITY
-            if current.get(key) != baseline.get(key)]
+    """Settings that differ between two reports (each makes the comparison meaningless), and simulator drift."""
+    out = [f"{key}: baseline {baseline.get(key)!r}, this run {current.get(key)!r}" for key in IDENTITY
+           if current.get(key) != baseline.get(key)]
+    for side, report in (("baseline", baseline), ("this run", current)):
+        if report.get("simulator_drift"):
+            out.append(f"{side} ran with simulator drift ({report['simulator_drift'].get('summary', 'recorded')})")
+    return out
+
+
+def one_sided(current: dict, baseline: dict) -> list[str]:
+    """Models and conditions that only one of the two reports holds (not compared, but said)."""
+    out = []
+    for label, items in (("model", lambda r: set((r.get("models") or {}).keys())),
+                         ("condition", lambda r: set(r["conditions"]))):
+        cur, base = items(current), items(baseline)
+        if base - cur:
+            out.append(f"{label}(s) only in the baseline: {', '.join(sorted(base - cur))}")
+        if cur - base:
+            out.append(f"{label}(s) only in this run: {', '.join(sorted(cur - base))}")
+    return out
 
 
 @dataclass(frozen=True)
@@ -99,11 +135,14 @@ class Comparison:
 
     @property
     def regressed(self) -> bool:
+        """Worse by more than allowed; a NaN on either side (a metric that could not be measured) always is."""
+        if not (math.isfinite(self.baseline) and math.isfinite(self.current)):
+            return not (self.baseline == self.current and math.isinf(self.current))
         return self.worsening > self.rule.allowed(self.baseline) + 1e-12
 
 
 def compare(current: dict, baseline: dict, rules: list[Rule]) -> list[Comparison]:
-    """Every rule on every condition present in both reports."""
+    """Every rule on every condition present in both reports; ``GateError`` when none is."""
     out = []
     for condition, res in current["conditions"].items():
         base = baseline["conditions"].get(condition)
@@ -111,16 +150,26 @@ def compare(current: dict, baseline: dict, rules: list[Rule]) -> list[Comparison
             continue
         for rule in rules:
             section, key, _ = METRICS[rule.metric]
-            out.append(Comparison(condition, rule, float(base["stages"][section][key]), float(res["stages"][section][key])))
+            out.append(Comparison(condition, rule, _number(base["stages"][section].get(key)),
+                                  _number(res["stages"][section].get(key))))
+    if not out:
+        gaps = "; ".join(one_sided(current, baseline)) or "neither report holds a condition"
+        raise GateError(f"release gate: nothing to compare ({gaps}); a gate that compares nothing cannot pass")
     return out
 
 
-def table(rows: list[Comparison], baseline_path: Path) -> str:
-    head = ["condition", "metric", "baseline", "this run", "worse by", "allowed", "verdict"]
+def _number(value: object) -> float:
+    """A metric as a float; a missing or null value (not measured) is NaN, which the gate counts as a regression."""
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else math.nan
+
+
+def table(rows: list[Comparison], baseline_path: Path, notes: list[str] = ()) -> str:
+    """The gate's verdict per condition and metric, then what was not compared, then the count."""
+    from .report import text_table
+
     body = [[r.condition, r.rule.metric, f"{r.baseline:.4g}", f"{r.current:.4g}", f"{r.worsening:+.4g}",
              f"{r.rule.allowed(r.baseline):.4g}", "REGRESSED" if r.regressed else "ok"] for r in rows]
-    widths = [max(len(x[i]) for x in [head, *body]) for i in range(len(head))]
-    fmt = lambda cells: "  ".join(c.ljust(w) for c, w in zip(cells, widths)).rstrip()  # noqa: E731
     failed = sum(r.regressed for r in rows)
     summary = f"release gate against {baseline_path}: {failed} regression(s) in {len(rows)} comparisons"
-    return "\n".join([fmt(head), "  ".join("-" * w for w in widths), *map(fmt, body), summary])
+    head = ["condition", "metric", "baseline", "this run", "worse by", "allowed", "verdict"]
+    return "\n".join([*text_table(head, body), *(f"not compared: {n}" for n in notes), summary])

@@ -85,6 +85,8 @@ def _tasks(value: str) -> int | tuple[int, ...]:
     if "," not in value:
         return _positive_int("--wm-tasks")(value)
     picks = tuple(_nonneg_int("--wm-tasks task number")(v.strip()) for v in value.split(",") if v.strip())
+    if not picks:
+        raise ValueError(f"--wm-tasks {value!r} names no task; give a count N or task numbers I,J")
     if len(set(picks)) != len(picks):
         raise ValueError(f"--wm-tasks {value!r} names a task twice")
     return picks
@@ -96,7 +98,22 @@ def _conditions(value: str) -> tuple[str, ...]:
     if unknown or not names:
         raise ValueError(f"unknown condition(s) {', '.join(map(repr, unknown)) or repr(value)}; "
                          f"allowed: {', '.join(registry.CONDITIONS)}")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"{value!r} names {', '.join(twice)} more than once")
     return names
+
+
+def _device(value: str) -> str:
+    """``cpu``, ``cuda``, ``cuda:N``, ``cuda:*`` or ``mps``: checked for form here, for presence when the run starts."""
+    kind, _, index = value.partition(":")
+    if kind not in ("cpu", "cuda", "mps") or (index and not (index.isdigit() or (kind == "cuda" and index == "*"))):
+        raise ValueError(f"unknown device {value!r}; allowed: cpu, cuda, cuda:N, cuda:* (one GPU per xdist worker), mps")
+    return value
+
+
+def _switch(value: str) -> bool:
+    return value.lower() in ("1", "true", "yes", "on")
 
 
 OPTIONS: tuple[Option, ...] = (
@@ -116,7 +133,7 @@ OPTIONS: tuple[Option, ...] = (
            _choice("planner profile", ("paper", "cpu", "smoke")), default="paper", metavar="NAME"),
     Option("--wm-checkpoint", "wm_checkpoint", "weights to load instead of the shipped ones", str, metavar="PATH"),
     Option("--wm-device", "wm_device", "torch device for the model (default cpu); cuda:* gives xdist worker gwN the "
-           "GPU N (mod the GPU count)", str, default="cpu", metavar="DEV"),
+           "GPU N (mod the GPU count)", _device, default="cpu", metavar="DEV"),
     Option("--wm-threads", "wm_threads", "torch threads per process (default 1; xdist workers each get their own)",
            _positive_int("--wm-threads"), default="1", metavar="N"),
     Option("--wm-fuzz-profile", "wm_fuzz_profile", "fuzzing effort: quick (CI: derandomized, 6 examples, 15 "
@@ -130,8 +147,11 @@ OPTIONS: tuple[Option, ...] = (
     Option("--wm-compare", "wm_compare", "release gate: compare with this baseline report.json", str, metavar="JSON"),
     Option("--wm-compare-fail", "wm_compare_fail", "what counts as a regression, e.g. 'residual=0.05,sr_degraded=10%%' "
            "(default residual=0.1,same_top_fraction=0.1,sr_degraded=0.1)", str, metavar="RULES"),
-    Option("--wm-compare-force", "wm_compare_force", "compare even when tasks or settings differ from the baseline's",
-           lambda v: v.lower() in ("1", "true", "yes", "on"), switch=True),
+    Option("--wm-compare-force", "wm_compare_force", "compare even when tasks, settings or the simulator stack differ "
+           "from the baseline's", _switch, switch=True),
+    Option("--wm-allow-drift", "wm_allow_drift", "run although this install renders the task set's start frames "
+           "differently from when it was built (recorded in the report, which the gate then refuses)", _switch,
+           switch=True),
 )
 
 

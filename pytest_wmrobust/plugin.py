@@ -7,6 +7,8 @@ load only in runs that name a world model, and only when a test needs them.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from . import options
@@ -29,14 +31,13 @@ def pytest_configure(config: pytest.Config) -> None:
     from .run_state import RUN, RunState
 
     try:
-        table = thresholds.load(config.rootpath)
+        table = thresholds.load(Path(config.invocation_params.dir))
     except thresholds.ThresholdError as err:
         raise pytest.UsageError(str(err)) from None
-    if isinstance(settings.tasks, tuple):
-        _check_task_numbers(settings)
     gate = _gate(settings) if settings.compare is not None else None
+    drift = _preflight(config, settings, gate)
     config.stash[SETTINGS] = settings
-    config.stash[RUN.state] = RunState(settings, table, gate)
+    config.stash[RUN.state] = RunState(settings, table, gate, drift)
     config.pluginmanager.register(conditions, "wmrobust-conditions")
     config.pluginmanager.register(run, "wmrobust-run")
     config.pluginmanager.register(fuzz, "wmrobust-fuzz")
@@ -54,14 +55,26 @@ def pytest_configure(config: pytest.Config) -> None:
         _collect_suite(config, settings.suite)
 
 
-def _check_task_numbers(settings) -> None:  # noqa: ANN001 - RunSettings
-    """Task numbers past the end of the task set are a usage error now, not an error in every test later."""
-    from . import tasks
+def _preflight(config: pytest.Config, settings, gate) -> dict | None:  # noqa: ANN001 - RunSettings, gate tuple
+    """Every start-up check, once, in the reporting process; returns the simulator drift record (or None)."""
+    from . import preflight, stack, tasks
 
-    n = len(tasks.load(settings.env))
-    bad = [i for i in settings.tasks if i >= n]
-    if bad:
-        raise pytest.UsageError(f"--wm-tasks: task number(s) {bad} out of range; the {settings.env} set has 0..{n - 1}")
+    if not preflight.is_controller(config):
+        return None
+    try:
+        if settings.report is not None:
+            preflight.report_folder(settings.report)
+        taskset = tasks.load(settings.env)
+        preflight.task_numbers(settings, len(taskset))
+        preflight.device(settings.device)
+        preflight.models(settings)
+        run_tasks = tasks.pick(taskset, settings.tasks)
+        drift = preflight.simulator(settings, taskset, run_tasks)
+        if gate is not None:
+            preflight.baseline_identity(settings, taskset, stack.numerics(settings.device), gate[0])
+    except (preflight.PreflightError, tasks.TaskSetError) as err:
+        raise pytest.UsageError(str(err)) from None
+    return drift
 
 
 def _gate(settings):  # noqa: ANN001, ANN202 - RunSettings -> (baseline report, rules)
@@ -69,18 +82,10 @@ def _gate(settings):  # noqa: ANN001, ANN202 - RunSettings -> (baseline report, 
     from . import gate
 
     try:
-        rules = gate.parse_rules(settings.compare_fail or gate.DEFAULT_RULES)
+        rules = gate.parse_rules(settings.compare_fail if settings.compare_fail is not None else gate.DEFAULT_RULES)
         baseline = gate.load_baseline(settings.compare)
     except gate.GateError as err:
         raise pytest.UsageError(str(err)) from None
-    known = {"env": settings.env, "seed": settings.seed, "profile": settings.profile}
-    differ = [f"{k}: baseline {baseline.get(k)!r}, this run {v!r}" for k, v in known.items() if baseline.get(k) != v]
-    tasks = list(settings.tasks) if isinstance(settings.tasks, tuple) else settings.tasks  # as JSON holds it
-    if baseline.get("taskset", {}).get("tasks") != tasks:
-        differ.append(f"tasks: baseline {baseline.get('taskset', {}).get('tasks')!r}, this run {settings.tasks!r}")
-    if differ and not settings.compare_force:
-        raise pytest.UsageError(f"--wm-compare {settings.compare}: the baseline ran other settings ({'; '.join(differ)}); "
-                                "rerun with the same ones, or pass --wm-compare-force")
     return baseline, rules
 
 

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from . import degradations, stages
 
 
@@ -67,18 +65,3 @@ class Probe:
     def aggregate(self, name: str, params: dict[str, Any]) -> dict:
         """Condition-level Stages 1-3 over every task of the run (as the sensing suite reports them)."""
         return stages.aggregate_internal([self.internal(name, params, i) for i in range(len(self.session.tasks))])
-
-
-def stage_checks(values: dict, threshold) -> dict[str, tuple[str, float, float, bool]]:  # noqa: ANN001 - key -> float
-    """Each internal stage's check on aggregated values: stage -> (metric, value, threshold, passed).
-
-    ``threshold(key)`` gives the run's threshold for ``repr_max``, ``residual_max`` and ``same_top_min``.
-    A residual of nan (the contexts are identical) passes: nothing entered to persist.
-    """
-    repr_max, residual_max, k = threshold("repr_max"), threshold("residual_max"), threshold("same_top_min")
-    residual = values["residual"]
-    return {
-        "representation": ("d_repr", values["d_repr"], repr_max, values["d_repr"] < repr_max),
-        "prediction": ("D5/Dcontext", residual, residual_max, bool(np.isnan(residual) or residual < residual_max)),
-        "planning": ("same_top_fraction", values["same_top_fraction"], k, values["same_top_fraction"] >= k),
-    }

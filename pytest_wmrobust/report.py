@@ -16,7 +16,7 @@ from importlib import metadata
 from pathlib import Path
 
 from . import stages
-from .atomic import write_bytes_atomic, write_text_atomic
+from .atomic import write_folder_atomic
 from .registry import CONDITIONS
 
 FAMILY = {c: "visual" if i < 5 else "temporal" for i, c in enumerate(CONDITIONS)}
@@ -45,13 +45,21 @@ def build_report(collector) -> dict:  # noqa: ANN001 - collector.Collector
     ordered = sorted(results, key=lambda k: (models.index(results[k]["model"]) if results[k]["model"] in models else 0,
                                              CONDITIONS.index(results[k]["condition"]["name"])))
     return {
-        "schema": SCHEMA, "version": SCHEMA_VERSION,
+        "schema": SCHEMA, "version": SCHEMA_VERSION, "interrupted": collector.interrupted,
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "suite": settings.suite, "model": {"spec": settings.wm, "digest": collector.run.get("model_digest")},
         "env": settings.env, "taskset": {"version": collector.run.get("taskset_version"), "tasks": settings.tasks},
         "seed": settings.seed, "planner": collector.run.get("planner"), "profile": settings.profile,
         "d_step": collector.run.get("d_step"), "packages": _versions(),
-        "models": {m: {k: r.get(k) for k in ("model_digest", "planner", "d_step")} for m, r in collector.runs.items()},
+        "numerics": collector.run.get("numerics"), "simulator_drift": state.drift,
+        "measures": {
+            "distance": collector.run.get("distance"),
+            "d_step": "median over the whole task set (whatever --wm-tasks picks) of the clean one-step change "
+                      "d(E(f_t), E(f_t+frameskip)) along the pre-rolls; Stage 1 values are in its units",
+            "residual": "Stage 2 is the mean over tasks of the per-task ratio D5/Dcontext (residual_median: their "
+                        "median); tasks whose context did not shift have no ratio"},
+        "models": {m: {k: r.get(k) for k in ("model_digest", "planner", "d_step", "distance")}
+                   for m, r in collector.runs.items()},
         "thresholds": {"source": state.thresholds.source, "values": {
             k: state.thresholds.resolved([results[k]["condition"]["name"]], results[k]["model"] or settings.wm)[
                 results[k]["condition"]["name"]] for k in ordered}},
@@ -117,12 +125,18 @@ def terminal_table(report: dict) -> str:
     """Everything the run measured, as plain text: stage table, fuzz failures, breaking points."""
     lines: list[str] = []
     if report["conditions"]:
-        lines += _text_table(HEADER, rows(report))
+        lines += text_table(HEADER, rows(report))
     lines += _findings_text(report)
     clean = report["clean_runs"]
     lines.append(f"model {report['model']['spec']} ({(report['model']['digest'] or '')[:12]}), env {report['env']}, "
-                 f"seed {report['seed']}, planner {report['planner']}, d_step {report['d_step']:.4g}; "
-                 f"clean runs computed {clean['computed']}, reused {clean['reused']}")
+                 f"seed {report['seed']}, planner {report['planner']}, d_step {_fmt(report['d_step'])} (whole task set); "
+                 f"clean runs computed {clean['computed']}, reused {clean['reused']}"
+                 + (f", {clean['rejected']} cache entries rejected and recomputed" if clean.get("rejected") else ""))
+    if report.get("measures", {}).get("distance"):
+        lines.append(f"latent distance d: {report['measures']['distance']}; Stage 2 = mean of per-task D5/Dcontext")
+    if report.get("simulator_drift"):
+        lines.append(f"SIMULATOR DRIFT (--wm-allow-drift): {report['simulator_drift']['summary']}; "
+                     "this report is not comparable by the release gate")
     return "\n".join(lines)
 
 
@@ -208,7 +222,7 @@ def wants_table2(report: dict) -> bool:
     return len(report["models"]) > 1 or any(r.get("clean_solved_only") for r in report["conditions"].values())
 
 
-def _text_table(header: list[str], body: list[list[str]], indent: str = "", rule: bool = True) -> list[str]:
+def text_table(header: list[str], body: list[list[str]], indent: str = "", rule: bool = True) -> list[str]:
     """Aligned columns, a rule under the header unless ``rule`` is False."""
     table = [header, *body]
     widths = [max(len(r[i]) for r in table) for i in range(len(header))]
@@ -222,7 +236,7 @@ def _findings_text(report: dict) -> list[str]:
     lines = []
     if report["conditions"] and wants_table2(report):
         lines += ["by model (the paper's Table 2 layout; Stage 1 normalised within each model; success: degraded "
-                  "successes / tasks (exposed subset)):", *_text_table(TABLE2_HEADER, table2_rows(report), "  ")]
+                  "successes / tasks (exposed subset)):", *text_table(TABLE2_HEADER, table2_rows(report), "  ")]
     if report["transitions"]:
         lines += ["outcome transitions:", *("  " + t for t in transition_lines(report))]
     if report["recovery"]:
@@ -240,7 +254,7 @@ def _findings_text(report: dict) -> list[str]:
                          f"{_params(d['milder'])} -> {d['d_repr_harsher']:.3g} at {_params(d['harsher'])}")
     if report["frontier"]:
         lines.append("breaking points (mildest failing setting per stage; margin: beyond the paper's setting):")
-        lines += _text_table(FRONTIER_HEADER, frontier_rows(report), "  ", rule=False)
+        lines += text_table(FRONTIER_HEADER, frontier_rows(report), "  ", rule=False)
     return lines
 
 
@@ -346,12 +360,31 @@ def html(report: dict, frontier_pngs: dict[str, bytes] | None = None) -> str:
             f"<pre>{html_lib.escape(markdown(report))}</pre></body></html>")
 
 
-def write_reports(report: dict, folder: Path) -> None:
-    """``report.json``, ``report.md``, ``report.html`` (and breaking-point plots) in ``folder``, each atomically."""
-    folder.mkdir(parents=True, exist_ok=True)
+def write_reports(report: dict, folder: Path) -> Path:
+    """``report.json``, ``report.md``, ``report.html`` (and breaking-point plots) into ``folder``, as one set.
+
+    The files are written to a fresh folder beside ``folder`` and swapped in by rename, so a reader never sees
+    files of two runs mixed; files there that the report does not write are carried over (hard links). A run
+    marked ``interrupted`` never replaces a complete report: it goes to ``<folder>.interrupted`` instead.
+    Returns the folder written.
+    """
+    if report.get("interrupted") and _holds_complete_report(folder):
+        folder = folder.with_name(folder.name + ".interrupted")
     pngs = frontier_figures(report)
-    for name, png in pngs.items():
-        write_bytes_atomic(folder / f"frontier-{name}.png", png)
-    write_text_atomic(folder / "report.json", json.dumps(report, indent=1, sort_keys=False, allow_nan=True))
-    write_text_atomic(folder / "report.md", markdown(report))
-    write_text_atomic(folder / "report.html", html(report, pngs))
+    files = {f"frontier-{name}.png": png for name, png in pngs.items()}
+    files |= {"report.json": json.dumps(report, indent=1, allow_nan=True).encode(),
+              "report.md": markdown(report).encode(), "report.html": html(report, pngs).encode()}
+    write_folder_atomic(folder, files, keep=lambda name: not _is_report_file(name))
+    return folder
+
+
+def _is_report_file(name: str) -> bool:
+    return name.startswith(("report.", "frontier-")) and name.endswith((".json", ".md", ".html", ".png"))
+
+
+def _holds_complete_report(folder: Path) -> bool:
+    try:
+        old = json.loads((folder / "report.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(old, dict) and not old.get("interrupted")

@@ -17,6 +17,7 @@ class RunState:
     settings: RunSettings
     thresholds: Thresholds
     gate: tuple | None = None  # (baseline report, rules) when --wm-compare is given
+    drift: dict | None = None  # start frames that render differently from the task set's digests (--wm-allow-drift)
 
     sessions: dict = field(default_factory=dict)
 

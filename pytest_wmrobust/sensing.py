@@ -84,6 +84,8 @@ class SensingStream:
         for label, value in (("history", history), ("frameskip", frameskip)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{label} must be an integer >= 1, got {value!r}")
+        if isinstance(task_id, bool) or not isinstance(task_id, (int, str)):
+            raise ValueError(f"task_id must be an int or a str (it keys the condition's randomness), got {task_id!r}")
         self.condition = condition
         self.history = history
         self.frameskip = frameskip
@@ -98,6 +100,7 @@ class SensingStream:
         self._sensed: dict[int, np.ndarray] = {}  # visually degraded frames, made on first use
         self._proprio: list[np.ndarray] = []
         self._exposure = Exposure(kind=self._temporal.kind)
+        self.start = 0  # record index of the episode's start state (t = 0 of a visual condition's timeline)
 
     @property
     def t(self) -> int:
@@ -117,9 +120,18 @@ class SensingStream:
             self._proprio.append(np.asarray(proprio, np.float32).copy())
 
     def prefill(self, frames: np.ndarray, proprio: np.ndarray | None = None) -> None:
-        """Push a pre-roll (T, H, W, 3) so the first window already carries history."""
+        """Push a pre-roll (T, H, W, 3) ending at the start state, so the first window already carries history.
+
+        The last pre-roll frame becomes the episode's start (t = 0): a visual condition's events, such as
+        transient occlusion's segments, are timed from it, and the frames before it are never occluded.
+        """
+        if len(frames) == 0:
+            raise ValueError("prefill needs at least one frame (the start state's)")
+        if proprio is not None and len(proprio) != len(frames):
+            raise ValueError(f"prefill: {len(frames)} frames but {len(proprio)} proprioception rows; give one row per frame")
         for i, frame in enumerate(frames):
             self.push(frame, None if proprio is None else proprio[i])
+        self.start = self.t
 
     def clean_indices(self, t: int | None = None) -> tuple[int, ...]:
         """Record indices of the clean window at env step ``t`` (default: now)."""
@@ -164,5 +176,5 @@ class SensingStream:
         if self._visual is None:
             return self._frames[i]
         if i not in self._sensed:
-            self._sensed[i] = self._visual.apply(self._frames[i], i)
+            self._sensed[i] = self._visual.apply(self._frames[i], i - self.start)
         return self._sensed[i]

@@ -2,7 +2,7 @@
 
 One ``WmSession`` per pytest process (controller or xdist worker). Results of a
 condition are computed once, the first time one of its stage tests asks, and
-reused by the others; clean runs go through :class:`~.clean_cache.CleanCache`.
+reused by the others; clean runs and d_step go through :class:`~.cache.RunCache`.
 Data flows one way: env -> sensing -> model -> planner -> stages -> report.
 """
 
@@ -71,11 +71,10 @@ class WmSession:
 
     @cached_property
     def tasks(self) -> list:
-        """The run's tasks: all, the first N, or the numbered ones (``--wm-tasks``)."""
-        pick = self.settings.tasks
-        if isinstance(pick, tuple):  # in range: checked when the run starts
-            return [self.taskset.tasks[i] for i in pick]
-        return self.taskset.tasks[: pick or len(self.taskset)]
+        """The run's tasks: all, the first N, or the numbered ones (``--wm-tasks``; in range: checked at start)."""
+        from . import tasks
+
+        return tasks.pick(self.taskset, self.settings.tasks)
 
     @cached_property
     def agent(self):  # noqa: ANN201 - closed_loop.Agent
@@ -93,21 +92,37 @@ class WmSession:
         return Agent(self.env, model, CEMPlanner(model, PROFILES[self.settings.profile]))
 
     @cached_property
-    def clean_cache(self):  # noqa: ANN201 - clean_cache.CleanCache
-        from .clean_cache import CleanCache
+    def clean_cache(self):  # noqa: ANN201 - cache.RunCache
+        from .cache import RunCache
 
-        return CleanCache(self.cache_dir)
+        return RunCache(self.cache_dir, "clean")
 
     @cached_property
     def d_step(self) -> float:
-        return stages.step_scale(self.agent, self.tasks, self.agent.model.frameskip)
+        """The model's clean one-step change over the whole task set (never the run's subset), computed once, cached."""
+        from .cache import RunCache
+
+        fields = {k: self.run_fields()[k] for k in ("model_digest", "env", "taskset_version", "numerics")}
+        entry = RunCache(self.cache_dir, "d_step").get(
+            fields, lambda: {"d_step": stages.step_scale(self.agent, self.taskset.tasks, self.agent.model.frameskip),
+                             "tasks": len(self.taskset)},
+            valid=lambda v: isinstance(v["d_step"], float) and v["d_step"] > 0 and v["tasks"] == len(self.taskset))
+        return entry["d_step"]
+
+    @cached_property
+    def numerics(self) -> dict:
+        """The numeric stack of this process (``stack.numerics``): part of every cache key and of the report."""
+        from . import stack
+
+        return stack.numerics(self.settings.device, "fp32")
 
     def run_fields(self) -> dict:
         """What identifies this run's numbers (also the clean-cache key, with the task id)."""
         model = self.agent.model
         return {"model": self.model, "model_digest": model.digest, "env": self.settings.env,
                 "taskset_version": self.taskset.version, "seed": self.settings.seed,
-                "planner": self.agent.planner.settings.to_dict()}
+                "planner": self.agent.planner.settings.to_dict(), "numerics": self.numerics,
+                "distance": getattr(model, "distance_doc", "the model's own distance() (its planner cost)")}
 
     @cached_property
     def probe(self):  # noqa: ANN201 - probe.Probe
@@ -119,14 +134,13 @@ class WmSession:
     def frontier(self, name: str, threshold) -> dict:  # noqa: ANN001 - threshold: key -> float
         """Breaking points of condition ``name`` per internal stage, on the run's tasks (searched on first request)."""
         if name not in self.frontiers:
-            from . import frontier
-            from .probe import stage_checks
+            from . import checks, frontier
             from .severity import SEVERITIES
 
             probe = self.probe
             probe.allow(None)
             self.frontiers[name] = frontier.search(
-                SEVERITIES[name], lambda params: stage_checks(probe.aggregate(name, params), threshold),
+                SEVERITIES[name], lambda params: checks.internal(probe.aggregate(name, params), threshold),
                 self.settings.frontier_steps)
         return self.frontiers[name]
 
@@ -148,8 +162,10 @@ class WmSession:
 
     def clean_episode(self, task) -> dict:  # noqa: ANN001 - tasks.Task
         fields = self.run_fields() | {"task": task.id}
+        from .closed_loop import Episode
+
         return self.clean_cache.get(
-            fields, lambda: self.agent.run(task, self.taskset, None, self.settings.seed).to_dict())
+            fields, lambda: self.agent.run(task, self.taskset, None, self.settings.seed).to_dict(), Episode.is_record)
 
     @cached_property
     def solved_tasks(self) -> list:

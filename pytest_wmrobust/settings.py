@@ -31,6 +31,7 @@ class RunSettings:
     compare: Path | None = None
     compare_fail: str | None = None
     compare_force: bool = False
+    allow_drift: bool = False  # run although the start frames no longer render to the task set's digests
     models: tuple[str, ...] = ()  # every model of the run, in --wm order (just ``wm`` unless several are named)
 
     def __post_init__(self) -> None:
@@ -61,7 +62,7 @@ class RunSettings:
             report=None if v["wm_report"] is None else here / v["wm_report"],
             cache=here / v["wm_cache"] if v["wm_cache"] else Path(config.rootpath) / ".wmrobust-cache",
             compare=None if v["wm_compare"] is None else here / v["wm_compare"], compare_fail=v["wm_compare_fail"],
-            compare_force=bool(v["wm_compare_force"]),
+            compare_force=bool(v["wm_compare_force"]), allow_drift=bool(v["wm_allow_drift"]),
         )
 
 

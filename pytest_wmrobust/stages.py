@@ -80,16 +80,20 @@ def internal_stages(agent: Agent, call: FirstCall, goal: torch.Tensor, d_step: f
 
 
 def aggregate_internal(per_task: list[InternalStages]) -> dict:
-    """Condition-level Stages 1-3: means of the distances, rank statistics, same-top count."""
+    """Condition-level Stages 1-3: means of the distances, the mean (and median) of per-task D5/Dcontext ratios,
+    rank statistics, same-top count."""
     ranks = np.array([s.clean_winner_rank for s in per_task])
 
     def mean(key: str) -> float:  # over the tasks where it is defined (a residual is nan when nothing shifted)
         values = [v for v in (getattr(s, key) for s in per_task) if v == v]
         return float(np.mean(values)) if values else float("nan")
 
+    residuals = [s.residual for s in per_task if s.residual == s.residual]
     return {
         "d_repr": mean("d_repr"), "d0_current": mean("d0_current"), "d_context": mean("d_context"), "d5": mean("d5"),
-        "residual": mean("residual"), "median_rank": float(np.median(ranks)), "worst_rank": int(ranks.max()),
+        "residual": mean("residual"),  # the mean of per-task ratios D5/Dcontext (tasks whose context shifted)
+        "residual_median": float(np.median(residuals)) if residuals else float("nan"),
+        "median_rank": float(np.median(ranks)), "worst_rank": int(ranks.max()),
         "same_top": int(sum(s.same_top for s in per_task)), "same_top_fraction": float(np.mean([s.same_top for s in per_task])),
         "n": len(per_task),
     }

@@ -31,6 +31,7 @@ from .seeding import stable_seed
 
 FORMAT_VERSION = 1
 ENVS = ("scene-drawer", "cube")
+MAX_DRAWS = 50  # oracle episodes drawn per task before the build gives up (the shipped sets drew 96 and 50 for 50 tasks)
 
 
 class TaskSetError(ValueError):
@@ -72,6 +73,11 @@ class TaskSet:
     @property
     def tolerance(self) -> float:
         return float(self.meta["tolerance"])
+
+    @property
+    def simulator(self) -> dict:
+        """The simulator stack the set was built with (``stack.simulator()``; older sets recorded mujoco alone)."""
+        return self.meta.get("stack") or {"mujoco": self.meta.get("mujoco")}
 
     def __len__(self) -> int:
         return len(self.tasks)
@@ -117,6 +123,13 @@ def load(env_or_path: str | Path) -> TaskSet:
     return TaskSet(meta["env"], tasks, meta, hashlib.sha256(raw).hexdigest())
 
 
+def pick(taskset: TaskSet, choice: int | tuple[int, ...] | None) -> list[Task]:
+    """The tasks of a run: all (``None``), the first N, or the numbered ones."""
+    if isinstance(choice, tuple):
+        return [taskset.tasks[i] for i in choice]
+    return taskset.tasks[: choice or len(taskset)]
+
+
 def _trajectory(env, rng: np.random.Generator, noise: float, max_steps: int):  # noqa: ANN001, ANN202
     """States and actions of one seeded two-motion oracle episode (as the training data's, other seeds)."""
     from .data import oracle_actions
@@ -149,7 +162,7 @@ def build(env_name: str, n: int, seed: int = 0, preroll: int = 30, goal_offset: 
     attempts = 0
     with Progress(n, "tasks", f"build {env_name}") as bar:
         for i, direction in enumerate(directions):
-            while True:
+            for _ in range(MAX_DRAWS):
                 attempts += 1
                 rng = np.random.default_rng(stable_seed(seed, env_name, "task", i, attempts))
                 states, actions = _trajectory(env, rng, noise, max_steps=300)
@@ -159,6 +172,10 @@ def build(env_name: str, n: int, seed: int = 0, preroll: int = 30, goal_offset: 
                             and _direction(env_name, objects[t], objects[t + goal_offset]) == direction]
                 if eligible:
                     break
+            else:
+                raise TaskSetError(f"build {env_name}: task {i} ({direction}): none of {MAX_DRAWS} oracle episodes has a "
+                                   f"start {preroll} steps in whose goal {goal_offset} steps later moved the object "
+                                   "far enough (is the oracle failing in this env?)")
             t = int(rng.choice(eligible))
             pre_states += states[t - preroll : t + 1]
             goal_states.append(states[t + goal_offset])
@@ -168,15 +185,13 @@ def build(env_name: str, n: int, seed: int = 0, preroll: int = 30, goal_offset: 
             goal_sha.append(frame_sha(env.reset_to(states[t + goal_offset])))
             dirs.append(direction)
             bar.update(1)
+    from . import stack
     from .envs.state import EnvState
-    import mujoco
-    import ogbench
 
     meta = {
         "format_version": FORMAT_VERSION, "env": env_name, "n": n, "seed": seed, "preroll": preroll,
         "goal_offset": goal_offset, "budget": budget, "tolerance": tolerance, "noise": noise,
-        "command": command,
-        "mujoco": mujoco.__version__, "ogbench": getattr(ogbench, "__version__", "unknown"), "attempts": attempts,
+        "command": command, "stack": stack.simulator(), "attempts": attempts,
     }
     buf = io.BytesIO()
     np.savez_compressed(

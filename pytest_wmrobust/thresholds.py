@@ -21,6 +21,7 @@ The same table keeps fuzzing failures as explicit examples, rerun first by
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +40,16 @@ DOC = {
     "same_top_min": "Stage 3: same-top fraction >= same_top_min",
     "dsr_lower_min": "Stage 4: lower bound of the dSR 95% interval > dsr_lower_min",
     "recovery_min": "recovery: fraction of pairs moving toward the clean plan >= recovery_min",
+}
+
+
+# The values each threshold may take (a threshold outside them could never be met, or always would be).
+RANGES: dict[str, tuple[float, float, str]] = {
+    "repr_max": (0.0, math.inf, "a number > 0"),
+    "residual_max": (0.0, math.inf, "a number > 0"),
+    "same_top_min": (0.0, 1.0, "a fraction in [0, 1]"),
+    "dsr_lower_min": (-1.0, 1.0, "a number in [-1, 1]"),
+    "recovery_min": (0.0, 1.0, "a fraction in [0, 1]"),
 }
 
 
@@ -72,7 +83,20 @@ class Thresholds:
         return {c: {k: self.get(k, c, model) for k in DEFAULTS} for c in conditions}
 
 
-def _check(table: dict, where: str, path: Path, level: str) -> None:
+def _check_value(key: str, value: Any, where: str, path: Path) -> None:
+    low, high, allowed = RANGES[key]
+    ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+    if ok and key in ("repr_max", "residual_max"):
+        ok = value > low
+    elif ok:
+        ok = low <= value <= high
+    if not ok:
+        raise ThresholdError(f"{path}: {where}{key} = {value!r} must be {allowed} ({DOC[key]})")
+
+
+def _check(table: Any, where: str, path: Path, level: str) -> None:
+    if not isinstance(table, dict):
+        raise ThresholdError(f"{path}: {where.rstrip('.') or 'the file'} must be a table, got {table!r}")
     allowed = set(DEFAULTS) | ({"conditions"} if level != "condition" else set()) | ({"models", "fuzz"} if level == "file" else set())
     for key, value in table.items():
         if key not in allowed:
@@ -82,6 +106,8 @@ def _check(table: dict, where: str, path: Path, level: str) -> None:
         elif key == "conditions":
             from .degradations import CONDITIONS
 
+            if not isinstance(value, dict):
+                raise ThresholdError(f"{path}: {where}conditions must be a table of condition names, got {value!r}")
             for name, sub in value.items():
                 if name not in CONDITIONS:
                     raise ThresholdError(f"{path}: unknown condition {where}conditions.{name}; allowed: {', '.join(CONDITIONS)}")
@@ -89,12 +115,20 @@ def _check(table: dict, where: str, path: Path, level: str) -> None:
                     raise ThresholdError(f"{path}: {where}conditions.{name} must be a table")
                 _check(sub, f"{where}conditions.{name}.", path, "condition")
         elif key == "models":
+            from .registry import model_factory
+
+            if not isinstance(value, dict):
+                raise ThresholdError(f"{path}: {where}models must be a table of model names, got {value!r}")
             for name, sub in value.items():
+                try:
+                    model_factory(name)
+                except ValueError as err:
+                    raise ThresholdError(f"{path}: {where}models.{name}: {err}") from None
                 if not isinstance(sub, dict):
                     raise ThresholdError(f"{path}: {where}models.{name} must be a table")
                 _check(sub, f"{where}models.{name}.", path, "model")
-        elif isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ThresholdError(f"{path}: {where}{key} = {value!r} must be a number ({DOC[key]})")
+        else:
+            _check_value(key, value, where, path)
 
 
 def _check_examples(table: Any, where: str, path: Path) -> None:
@@ -102,7 +136,10 @@ def _check_examples(table: Any, where: str, path: Path) -> None:
         raise ThresholdError(f"{path}: {where} must be a table with one key, examples")
     from . import degradations
 
-    for i, ex in enumerate(table.get("examples", [])):
+    examples = table.get("examples", [])
+    if not isinstance(examples, list):
+        raise ThresholdError(f"{path}: {where}.examples must be a list of tables, got {examples!r}")
+    for i, ex in enumerate(examples):
         at = f"{path}: {where}.examples[{i}]"
         if not isinstance(ex, dict) or ex.get("condition") not in degradations.CONDITIONS:
             raise ThresholdError(f"{at} needs condition = one of {', '.join(degradations.CONDITIONS)}, got {ex!r}")
@@ -115,18 +152,32 @@ def _check_examples(table: Any, where: str, path: Path) -> None:
             raise ThresholdError(f"{at}: {err}") from None
 
 
-def load(rootdir: Path) -> Thresholds:
-    """The run's thresholds: ``wmrobust.toml`` or ``[tool.wmrobust]`` of ``pyproject.toml`` in ``rootdir``."""
-    for path, inner in ((rootdir / "wmrobust.toml", False), (rootdir / "pyproject.toml", True)):
-        if not path.is_file():
-            continue
-        try:
-            data = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as err:
-            raise ThresholdError(f"{path}: not valid TOML: {err}") from None
-        table = data.get("tool", {}).get("wmrobust") if inner else data
-        if table is None:
-            continue
-        _check(table, "tool.wmrobust." if inner else "", path, "file")
-        return Thresholds(table, str(path))
+def _read(path: Path) -> dict:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as err:
+        raise ThresholdError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start}); TOML files are UTF-8") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ThresholdError(f"{path}: not valid TOML: {err}") from None
+
+
+def load(start: Path) -> Thresholds:
+    """The run's thresholds: the nearest ``wmrobust.toml`` or ``[tool.wmrobust]`` of ``pyproject.toml``.
+
+    Searched from ``start`` (where pytest runs) upward, stopping at the first folder with a ``pyproject.toml``
+    (the project's root), so the file found never depends on how other options were spelled.
+    """
+    for folder in (start, *start.parents):
+        own, project = folder / "wmrobust.toml", folder / "pyproject.toml"
+        if own.is_file():
+            table = _read(own)
+            _check(table, "", own, "file")
+            return Thresholds(table, str(own))
+        if project.is_file():
+            tool = _read(project).get("tool", {})
+            table = tool.get("wmrobust") if isinstance(tool, dict) else None
+            if table is None:
+                break
+            _check(table, "tool.wmrobust.", project, "file")
+            return Thresholds(table, str(project))
     return Thresholds({}, "shipped defaults")

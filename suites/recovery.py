@@ -11,6 +11,8 @@ distance for the first action and for the whole sequence.
 
 import pytest
 
+from pytest_wmrobust import checks
+
 CONDITIONS = ("delay_5", "delay_10")
 
 
@@ -20,9 +22,7 @@ def test_restoring_the_latest_entry_moves_the_plan_toward_clean(condition, wm):
     s = found["summary"]
     if s["pairs"] == 0:
         pytest.skip(f"{condition}: no task's degraded plan differed from the clean one; nothing to restore")
-    k = wm.threshold("recovery_min", condition)
-    value = s["toward_clean_fraction"]
-    wm.record("recovery", condition, "toward_clean_fraction", value, k, value >= k)
-    assert value >= k, (f"{condition}: restoring the latest entry moved the plan toward clean in {s['toward_clean']}/"
-                        f"{s['pairs']} pairs ({value:.2f} < {k}); median decrease of the distance to the clean plan: "
-                        f"first action {s['median_decrease_first_action']:+.1%}, sequence {s['median_decrease_sequence']:+.1%}")
+    check = checks.recovery(s["toward_clean_fraction"], wm.threshold("recovery_min", condition))
+    wm.verdict(check, condition, f"restoring the latest entry moved the plan toward clean in {s['toward_clean']}/"
+               f"{s['pairs']} pairs; median decrease of the distance to the clean plan: first action "
+               f"{s['median_decrease_first_action']:+.1%}, sequence {s['median_decrease_sequence']:+.1%}")

@@ -59,6 +59,8 @@ def test_unknown_condition_names_the_allowed():
         ("motion_blur", {"kernel": 10}, r"'kernel'=10 is even; valid: odd integers in \[1, 63\]"),
         ("motion_blur", {"kernel": 65}, r"'kernel'=65 is out of range"),
         ("transient_occlusion", {"size": 4.5}, r"'size'=4.5 is not an integer"),
+        ("motion_blur", {"kernel": float("inf")}, r"'kernel'=inf is not finite; valid: odd integers in \[1, 63\]"),
+        ("delay_5", {"steps": float("nan")}, r"'steps'=nan is not finite"),
         ("frame_loss", {"p": -0.1}, r"'p'=-0.1 is out of range; valid: numbers in \[0.0, 1.0\]"),
         ("delay_5", {"steps": True}, r"'steps'=True is not a number"),
         ("delay_10", {"delay": 3}, r"unknown parameter\(s\) 'delay'; allowed: steps"),
@@ -96,8 +98,8 @@ def test_bad_frame_shape_and_step(name):
     cond = degradations.make(name)
     with pytest.raises(ValueError, match="frame_shape must be"):
         cond.episode(0, (8, 8))
-    with pytest.raises(ValueError, match="env step t must be an integer >= 0"):
-        cond.episode(0, (8, 8, 3)).apply(frame(0, (8, 8, 3)), -1)
+    with pytest.raises(ValueError, match="env step t must be an integer, got 1.5"):
+        cond.episode(0, (8, 8, 3)).apply(frame(0, (8, 8, 3)), 1.5)
 
 
 NEUTRAL = {
@@ -200,6 +202,13 @@ def test_occlusion_is_constant_within_a_segment_and_near_p():
         assert len({episode.patch(t) for t in range(10, 15)}) == 1
         on.append(episode.patch(0) is not None)
     assert 0.7 < np.mean(on) < 0.9  # about one episode in five starts unoccluded
+
+
+def test_pre_roll_frames_are_never_occluded():
+    episode = degradations.make("transient_occlusion", p=1.0).episode(3, (64, 64, 3))
+    image = frame(1, (64, 64, 3), low=1)
+    assert all(episode.patch(t) is None and np.array_equal(episode.apply(image, t), image) for t in range(-30, 0))
+    assert episode.patch(0) is not None
 
 
 @given(seed=st.integers(0, 2**32), droplets=st.integers(1, 32), coverage=st.floats(0.01, 0.6))

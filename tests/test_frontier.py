@@ -5,6 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pytest_wmrobust import degradations, frontier
+from pytest_wmrobust.checks import StageCheck
 from pytest_wmrobust.severity import SEVERITIES, Severity
 
 
@@ -34,7 +35,7 @@ def step_response(severity: Severity, breaks_at: float):
     def evaluate(params):
         calls.append(params)
         s = severity.of(params)
-        return {stage: ("m", s, breaks_at, s < breaks_at) for stage in ("representation", "prediction")}
+        return {stage: StageCheck(stage, "m", s, breaks_at, "below") for stage in ("representation", "prediction")}
 
     return evaluate, calls
 
@@ -61,9 +62,9 @@ def test_integer_parameters_stop_at_neighbouring_values():
 
 def test_ends_of_the_range_are_reported_as_such():
     sev = SEVERITIES["frame_loss"]
-    never = frontier.search(sev, lambda p: {"planning": ("m", 0.0, 1.0, True)})["planning"]
+    never = frontier.search(sev, lambda p: {"planning": StageCheck("planning", "m", 0.0, 1.0, "below")})["planning"]
     assert never.breaking_value is None and never.beyond_reference and "whole range" in never.describe()
-    always = frontier.search(sev, lambda p: {"planning": ("m", 0.0, 1.0, False)})["planning"]
+    always = frontier.search(sev, lambda p: {"planning": StageCheck("planning", "m", 1.0, 1.0, "below")})["planning"]
     assert always.breaking_value == 0.0 and always.last_pass_value is None and not always.beyond_reference
     assert "fails already at the identity" in always.describe()
 
@@ -71,7 +72,7 @@ def test_ends_of_the_range_are_reported_as_such():
 def test_sweep_and_bisection_agree_on_a_step():
     sev = SEVERITIES["water_drop"]
     evaluate, _ = step_response(sev, 0.4)
-    first_fail = next(s for s, checks in frontier.sweep(sev, evaluate, 65) if not checks["representation"][3])
+    first_fail = next(s for s, checks in frontier.sweep(sev, evaluate, 65) if not checks["representation"].passed)
     found = frontier.search(sev, evaluate, steps=6)["representation"]
     assert abs(found.breaking_severity - first_fail) <= 2.0 ** -6
 

@@ -60,11 +60,12 @@ def test_show(pytestconfig):
 """
 
 
+@pytest.mark.slow  # an active run loads its model and renders its start frames at start
 def test_ini_twins_and_command_line_precedence(pytester):
-    pytester.makeini("[pytest]\nwm = lewm\nwm_seed = 7\n")
+    pytester.makeini("[pytest]\nwm = lewm\nwm_env = cube\nwm_seed = 7\n")
     pytester.makepyfile(test_show=SHOW_SETTINGS)
-    pytester.runpytest("-s").stdout.fnmatch_lines(["*SETTINGS RunSettings(wm='lewm', suite=None, seed=7,*"])
-    pytester.runpytest("-s", "--wm-seed=3", "--wm=dinowm").stdout.fnmatch_lines(
+    pytester.runpytest_subprocess("-s").stdout.fnmatch_lines(["*SETTINGS RunSettings(wm='lewm', suite=None, seed=7,*"])
+    pytester.runpytest_subprocess("-s", "--wm-seed=3", "--wm=dinowm", "--wm-env=scene-drawer").stdout.fnmatch_lines(
         ["*SETTINGS RunSettings(wm='dinowm', suite=None, seed=3,*"]
     )
 
@@ -76,7 +77,14 @@ def test_bad_ini_value_names_the_ini_option(pytester):
     result.stderr.fnmatch_lines(["*ini option 'wm_seed': seed must be a non-negative integer, got 'seven'*"])
 
 
+@pytest.mark.slow
 def test_user_model_factory_path_is_accepted(pytester):
-    pytester.makepyfile(test_show=SHOW_SETTINGS)
-    pytester.runpytest("-s", "--wm=mypkg.models:build").stdout.fnmatch_lines(["*wm='mypkg.models:build'*"])
+    pytester.makepyfile(test_show=SHOW_SETTINGS, mymodels="""
+from pytest_wmrobust.wm import load_model
+
+def build(env, checkpoint, device):
+    return load_model("dinowm", env, checkpoint, device)
+""")
+    pytester.syspathinsert()
+    pytester.runpytest_subprocess("-s", "--wm=mymodels:build").stdout.fnmatch_lines(["*wm='mymodels:build'*", "*1 passed*"])
     assert registry.model_factory("dinowm") == "pytest_wmrobust.models.dinowm:load"

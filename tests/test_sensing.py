@@ -204,3 +204,27 @@ def test_same_windows_in_another_process():
     runs = {subprocess.run([sys.executable, "-c", DIGEST], capture_output=True, text=True, check=True,
                            env={"PYTHONHASHSEED": str(seed), "PATH": "/usr/bin:/bin"}).stdout for seed in (1, 2)}
     assert len(runs) == 1 and len(runs.pop().strip()) == 64
+
+
+def test_first_window_is_clean_with_probability_one_minus_p():
+    """Occlusion is timed from the start state: of the first window [t-10, t-5, t] only t can be occluded."""
+    from scipy.stats import binom
+
+    cond, n = degradations.make("transient_occlusion"), 400  # p = 0.8
+    clean = 0
+    for task in range(n):
+        s = SensingStream(cond, seed=0, task_id=task)
+        s.prefill(tagged_frames(31))
+        w, c = s.window(), s.clean_window()
+        assert np.array_equal(w.frames[:2], c.frames[:2])  # pre-roll entries are untouched
+        clean += bool(np.array_equal(w.frames, c.frames))
+    low, high = binom.ppf([0.0005, 0.9995], n, 0.2)
+    assert low <= clean <= high, f"{clean}/{n} first windows clean; expected about {0.2 * n:.0f}"
+
+
+def test_bad_stream_inputs_are_clear():
+    with pytest.raises(ValueError, match="task_id must be an int or a str.*3.5"):
+        SensingStream(None, seed=0, task_id=3.5)
+    s = SensingStream(None, seed=0)
+    with pytest.raises(ValueError, match="prefill: 5 frames but 4 proprioception rows"):
+        s.prefill(tagged_frames(5), proprio(4))

@@ -9,7 +9,7 @@ import json
 
 import pytest
 
-from pytest_wmrobust import frontier
+from pytest_wmrobust import checks, frontier
 from pytest_wmrobust.session import WmSession
 from pytest_wmrobust.settings import RunSettings
 from pytest_wmrobust.severity import SEVERITIES
@@ -75,11 +75,11 @@ def test_bisection_agrees_with_a_dense_sweep_on_the_shipped_model(tmp_path):
 
     def evaluate(params):
         shift = max(session.probe.representation("low_light", params, i) for i in range(2))
-        return {"representation": ("d_repr", shift, tau, shift < tau)}
+        return {"representation": checks.representation(shift, tau)}
 
     steps = 5
     found = frontier.search(sev, evaluate, steps)["representation"]
     sweep = frontier.sweep(sev, evaluate, 2**steps + 1)
-    first_fail = next(s for s, checks in sweep if not checks["representation"][3])
+    first_fail = next(s for s, judged in sweep if not judged["representation"].passed)
     assert found.breaking_severity is not None
     assert abs(found.breaking_severity - first_fail) <= 2.0**-steps + 1e-9

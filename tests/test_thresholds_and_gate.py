@@ -56,3 +56,65 @@ def test_gate_rules_parse_and_judge():
 def test_bad_rules_are_clear(text, message):
     with pytest.raises(gate.GateError, match=message):
         gate.parse_rules(text)
+
+
+def _report(conditions, models=("dinowm",)):
+    stages = {"internal": {"d_repr": 1.0, "residual": 0.3, "median_rank": 1.0, "same_top_fraction": 0.5},
+              "outcome": {"sr_degraded": 0.6, "dsr": 0.0}}
+    return {"models": {m: {} for m in models},
+            "conditions": {c: {"stages": {k: dict(v) for k, v in stages.items()}} for c in conditions}}
+
+
+def test_a_gate_with_nothing_in_common_is_an_error_not_a_pass():
+    rules = gate.parse_rules("residual=0.1")
+    with pytest.raises(gate.GateError, match="nothing to compare .*condition\\(s\\) only in the baseline: delay_5; "
+                                             "condition\\(s\\) only in this run: low_light"):
+        gate.compare(_report(["low_light"]), _report(["delay_5"]), rules)
+    with pytest.raises(gate.GateError, match="nothing to compare"):
+        gate.compare(_report([]), _report([]), rules)
+
+
+def test_one_sided_conditions_and_models_are_listed():
+    notes = gate.one_sided(_report(["low_light", "delay_5"], ("dinowm", "lewm")), _report(["low_light"]))
+    assert notes == ["model(s) only in this run: lewm", "condition(s) only in this run: delay_5"]
+
+
+@pytest.mark.parametrize("base, cur", [(float("nan"), 0.3), (0.3, float("nan")), (None, 0.3)])
+def test_nan_or_missing_on_either_side_is_a_regression(base, cur):
+    b, c = _report(["delay_5"]), _report(["delay_5"])
+    b["conditions"]["delay_5"]["stages"]["internal"]["residual"] = base
+    c["conditions"]["delay_5"]["stages"]["internal"]["residual"] = cur
+    (row,) = gate.compare(c, b, gate.parse_rules("residual=10"))
+    assert row.regressed
+
+
+@pytest.mark.parametrize("content, message", [
+    (b"[1, 2]", "a report is a JSON object, this file holds a list"),
+    (b'"text"', "holds a str"),
+    (b"\xff\xfe\x00binary", "cannot read a report \\(UnicodeDecodeError"),
+    (b'{"schema": "pytest-wmrobust/report", "version": 1, "taskset": 5, "conditions": {}}', "'taskset' must be an object"),
+    (b'{"schema": "pytest-wmrobust/report", "version": 1, "taskset": {}, "conditions": {"a": {"stages": '
+     b'{"internal": {"d_repr": null}}}}}', "conditions.a.stages.internal.d_repr \\(d_repr\\) must be a number, found None"),
+])
+def test_malformed_baselines_are_refused_before_the_run(tmp_path, content, message):
+    path = tmp_path / "base.json"
+    path.write_bytes(content)
+    with pytest.raises(gate.GateError, match=message):
+        gate.load_baseline(path)
+
+
+@pytest.mark.parametrize("text", ["residual=nan", "residual=inf", "residual=-inf%"])
+def test_non_finite_limits_are_refused(text):
+    with pytest.raises(gate.GateError, match="must be a finite number"):
+        gate.parse_rules(text)
+
+
+def test_nan_fails_every_stage_check():
+    from pytest_wmrobust import checks
+
+    nan = float("nan")
+    judged = checks.internal({"d_repr": nan, "residual": nan, "same_top_fraction": nan}, lambda key: 0.5)
+    assert not any(c.passed for c in judged.values())
+    assert not checks.outcome(nan, -0.25).passed and not checks.recovery(nan, 0.5).passed
+    assert checks.prediction(0.2, 0.5).passed and not checks.prediction(0.5, 0.5).passed
+    assert checks.planning(0.5, 0.5).passed and checks.planning(0.5, 0.5).rule == "same_top_fraction >= 0.5"

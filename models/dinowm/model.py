@@ -71,6 +71,11 @@ class DinoWM(NormalisedActions, nn.Module):
         next_tokens, next_proprio = self.predictor(tokens, proprio, actions)
         return torch.cat([next_tokens[:, -1].flatten(1), next_proprio[:, -1]], -1)
 
+    @property
+    def distance_doc(self) -> str:
+        """What ``distance`` is, for reports: the planner's cost, which every stage measures in."""
+        return f"MSE over patch latents + alpha x proprioception-embedding MSE, alpha = {self.cfg.alpha:g} (the planner's cost)"
+
     def distance(self, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
         ta, pa = self.split(a)
         tb, pb = self.split(b)

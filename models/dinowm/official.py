@@ -232,6 +232,11 @@ class OfficialDinoWM(NormalisedActions, nn.Module):
         # as DINO-WM separates it: visual part per patch, the proprio embedding from the first patch
         return torch.cat([out[..., :d].flatten(1), out[:, 0, d : d + self.shapes.proprio_emb]], -1)
 
+    @property
+    def distance_doc(self) -> str:
+        """What ``distance`` is, for reports: the planner's cost, which every stage measures in."""
+        return f"MSE over patch latents + alpha x proprioception-embedding MSE, alpha = {self.alpha:g} (the planner's cost)"
+
     def distance(self, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
         (va, pa), (vb, pb) = self._split(a), self._split(b)
         return (va - vb).pow(2).mean((-1, -2)) + self.alpha * (pa - pb).pow(2).mean(-1)
@@ -253,7 +258,10 @@ def load_run_folder(folder: Path, dinov2: Path, device: str = "cpu", dinov2_cfg:
     for p in (hydra, ckpt):
         if not p.is_file():
             raise CheckpointError(f"{folder}: an official DINO-WM run folder needs {p.relative_to(folder)}, which is missing")
-    text = hydra.read_text()
+    try:
+        text = hydra.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise CheckpointError(f"{hydra}: not UTF-8 text ({err.reason} at byte {err.start}); hydra writes UTF-8 YAML") from None
     if _hydra_int(text, "concat_dim", 1) != 1:
         raise CheckpointError(f"{hydra}: concat_dim 0 (action and proprio as extra tokens) is not supported; 1 is")
     try:

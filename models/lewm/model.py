@@ -49,5 +49,10 @@ class LeWM(NormalisedActions, nn.Module):
         """``rollout`` with gradients (training)."""
         return slide(lambda window, acts: self.predictor(window, acts)[:, -1], context, past_actions, actions)
 
+    @property
+    def distance_doc(self) -> str:
+        """What ``distance`` is, for reports: the planner's cost, which every stage measures in."""
+        return "MSE over the projected CLS embedding (the planner's cost)"
+
     def distance(self, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
         return (a - b).pow(2).mean(-1)

@@ -34,14 +34,14 @@ class Param:
         where = f"{condition}: parameter {self.name!r}={value!r}"
         if isinstance(value, bool) or not isinstance(value, (int, float)) and not _is_numpy_number(value):
             raise ValueError(f"{where} is not a number; valid: {self.describe_range()}")
+        if not math.isfinite(float(value)):
+            raise ValueError(f"{where} is not finite; valid: {self.describe_range()}")
         if self.integer:
             if float(value) != int(value):
                 raise ValueError(f"{where} is not an integer; valid: {self.describe_range()}")
             value = int(value)
         else:
             value = float(value)
-            if not math.isfinite(value):
-                raise ValueError(f"{where} is not finite; valid: {self.describe_range()}")
         if not self.low <= value <= self.high:
             raise ValueError(f"{where} is out of range; valid: {self.describe_range()}")
         if self.odd and value % 2 == 0:

@@ -29,10 +29,13 @@ class VisualEpisode:
         self._op = op
 
     def apply(self, frame: np.ndarray, t: int) -> np.ndarray:
-        """The degraded copy of ``frame`` (uint8 HxWx3) observed at env step ``t`` (>= 0)."""
+        """The degraded copy of ``frame`` (uint8 HxWx3) observed at env step ``t`` of the episode.
+
+        ``t = 0`` is the start state; negative ``t`` are pre-roll frames (history before the episode starts).
+        """
         check_frame(frame, self.frame_shape)
-        if isinstance(t, bool) or not isinstance(t, (int, np.integer)) or t < 0:
-            raise ValueError(f"env step t must be an integer >= 0, got {t!r}")
+        if isinstance(t, bool) or not isinstance(t, (int, np.integer)):
+            raise ValueError(f"env step t must be an integer, got {t!r}")
         if self._op is None:
             return frame.copy()
         return self._op(frame, int(t))
@@ -131,7 +134,13 @@ class OcclusionEpisode(VisualEpisode):
         self._schedule: dict[int, tuple[int, int] | None] = {}
 
     def patch(self, t: int) -> tuple[int, int, int] | None:
-        """``(top, left, side)`` of the patch over the frame at env step ``t``, or ``None``."""
+        """``(top, left, side)`` of the patch over the frame at episode step ``t``, or ``None``.
+
+        Occlusion is an event of the episode: segments start at the start state (t = 0), so the pre-roll
+        (t < 0) is never occluded and the first plan's window is clean with probability 1 - p.
+        """
+        if t < 0:
+            return None
         seg = int(t) // self.condition.params["segment"]
         if seg not in self._schedule:
             # One generator per segment: any frame, in any order, gets the same patch.
@@ -153,7 +162,8 @@ class OcclusionEpisode(VisualEpisode):
 
 
 class TransientOcclusion(VisualCondition):
-    """Black square patches: each ``segment``-step slice of the episode is occluded with probability ``p``."""
+    """Black square patches: each ``segment``-step slice of the episode, from its start state on, is occluded
+    with probability ``p``."""
 
     specs = (
         Param("size", 45, 1, 224, neutral=45, doc="patch side in px at 224 px", integer=True),

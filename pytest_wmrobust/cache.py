@@ -1,0 +1,111 @@
+"""The run cache: results computed once and reused by every condition, worker and later run.
+
+Two kinds live under ``<cache>/``: ``clean/`` (the paired design's clean
+episodes, one per task) and ``d_step/`` (a model's step scale on a task set).
+An entry is a JSON file named by the sha256 of everything that determines it
+(model digest, task set, seed, planner, numeric stack, ...). It carries its
+schema version and a digest of its own content; an entry that does not parse,
+is of another schema, answers other key fields, fails its digest or its shape
+check is recomputed (and counted as rejected), never trusted and never fatal.
+Writes are atomic, under a per-key file lock so two xdist workers never compute
+the same entry twice; a read-only cache still serves what it holds.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+from filelock import FileLock, Timeout
+
+from .atomic import write_text_atomic
+
+SCHEMA = 2
+LOCK_TIMEOUT_S = 3600.0  # longer than any one entry takes to compute; past it, compute without the lock
+
+
+def _digest(fields: dict, value: dict) -> str:
+    return hashlib.sha256(json.dumps({"fields": fields, "value": value}, sort_keys=True).encode()).hexdigest()
+
+
+class RunCache:
+    """Memory, then disk, then compute, for one kind of entry; counts computed, reused and rejected entries."""
+
+    def __init__(self, root: Path, kind: str):
+        self.root = root / kind
+        self.kind = kind
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            pass  # a read-only or unusable cache: reads may still work, writes are skipped
+        self.memory: dict[str, dict] = {}
+        self.computed = 0
+        self.reused = 0
+        self.rejected: dict[str, str] = {}  # key -> why its entry on disk was not trusted
+        self.unwritable: dict[str, str] = {}  # key -> why its entry could not be stored
+
+    def key(self, fields: dict) -> str:
+        return hashlib.sha256(json.dumps({"schema": SCHEMA, "kind": self.kind, **fields}, sort_keys=True).encode()).hexdigest()
+
+    def get(self, fields: dict, compute: Callable[[], dict], valid: Callable[[dict], bool]) -> dict:
+        """The value for ``fields``: a trusted entry if one exists, else ``compute()``, stored for next time."""
+        key = self.key(fields)
+        if key in self.memory:
+            self.reused += 1
+            return self.memory[key]
+        path = self.root / f"{key}.json"
+        value = self._read(key, path, fields, valid)  # writes are atomic, so a lock-free read sees a whole file or none
+        if value is None:
+            lock = FileLock(str(self.root / f"{key}.lock"), timeout=LOCK_TIMEOUT_S)
+            try:
+                lock.acquire()
+            except (OSError, Timeout):
+                lock = None
+            try:
+                value = self._read(key, path, fields, valid) if lock is not None else None  # computed meanwhile?
+                if value is None:
+                    value = compute()
+                    self.computed += 1
+                    self._write(key, path, fields, value)
+                else:
+                    self.reused += 1
+            finally:
+                if lock is not None:
+                    lock.release()
+        else:
+            self.reused += 1
+        self.memory[key] = value
+        return value
+
+    def _read(self, key: str, path: Path, fields: dict, valid: Callable[[dict], bool]) -> dict | None:
+        try:
+            blob = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            return None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            return self._reject(key, f"unreadable ({type(err).__name__})")
+        if not isinstance(blob, dict) or blob.get("schema") != SCHEMA:
+            return self._reject(key, f"schema {blob.get('schema') if isinstance(blob, dict) else None!r}, not {SCHEMA}")
+        value = blob.get("value")
+        if blob.get("fields") != fields:
+            return self._reject(key, "key fields differ")
+        if not isinstance(value, dict) or blob.get("sha256") != _digest(fields, value):
+            return self._reject(key, "content does not match its digest")
+        try:
+            ok = valid(value)
+        except (KeyError, TypeError, ValueError):
+            ok = False
+        return value if ok else self._reject(key, "missing or mistyped values")
+
+    def _reject(self, key: str, why: str) -> None:
+        self.rejected.setdefault(key, why)
+        return None
+
+    def _write(self, key: str, path: Path, fields: dict, value: dict) -> None:
+        blob = {"schema": SCHEMA, "kind": self.kind, "fields": fields, "value": value, "sha256": _digest(fields, value)}
+        try:
+            write_text_atomic(path, json.dumps(blob))
+        except OSError as err:
+            self.unwritable[key] = err.strerror or str(err)

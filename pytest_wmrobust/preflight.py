@@ -1,0 +1,139 @@
+"""Checks an active run makes once, at start and before any planning, so bad input is one usage error.
+
+Run by the plugin in the controller (or the only process): the report folder,
+task numbers, the device, every model (factory, checkpoint, the env it was
+trained on), the simulator stack against the task set's frame digests, and the
+release-gate baseline's identity. Each failure is a ``PreflightError`` naming
+the option or file and what is allowed; the plugin turns it into a usage error
+(exit status 4).
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from .settings import RunSettings
+
+
+class PreflightError(ValueError):
+    """A run that cannot give trustworthy numbers, found before it starts."""
+
+
+def report_folder(path: Path) -> None:
+    """``--wm-report`` must be a folder this process can write (created if missing)."""
+    if path.exists() and not path.is_dir():
+        raise PreflightError(f"--wm-report {path}: exists and is not a folder; name a folder for report.json, "
+                             "report.md and report.html")
+    if path.is_dir():
+        here = Path.cwd().resolve()
+        if path.resolve() == here or path.resolve() in here.parents:
+            raise PreflightError(f"--wm-report {path}: is the folder pytest runs in (or holds it); reports are swapped "
+                                 "in as a whole folder, so name a folder of their own, e.g. --wm-report report")
+        folders = sorted(p.name for p in path.iterdir() if p.is_dir())
+        if folders:
+            raise PreflightError(f"--wm-report {path}: holds folders ({', '.join(folders[:3])}); reports are swapped in "
+                                 "as a whole folder, so name a folder of their own")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".wmrobust-probe-"):
+            pass
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}.probe-"):
+            pass  # the report is written beside the folder, then renamed into place
+    except OSError as err:
+        raise PreflightError(f"--wm-report {path}: cannot write there ({err.strerror or err})") from None
+
+
+def task_numbers(settings: RunSettings, size: int) -> None:
+    """``--wm-tasks`` within the task set: a count no larger than it, numbers inside it."""
+    pick = settings.tasks
+    if isinstance(pick, tuple):
+        bad = [i for i in pick if i >= size]
+        if bad:
+            raise PreflightError(f"--wm-tasks: task number(s) {bad} out of range; the {settings.env} set has 0..{size - 1}")
+    elif pick is not None and pick > size:
+        raise PreflightError(f"--wm-tasks {pick}: the {settings.env} set has {size} tasks; give at most {size}")
+
+
+def device(spec: str) -> None:
+    """``--wm-device`` names a device this process can see."""
+    import torch
+
+    kind, _, index = spec.partition(":")
+    if kind == "cuda":
+        count = torch.cuda.device_count()
+        if count == 0:
+            raise PreflightError(f"--wm-device {spec}: no CUDA GPU is visible to this process (torch "
+                                 f"{torch.__version__}); use --wm-device cpu")
+        if index.isdigit() and int(index) >= count:
+            raise PreflightError(f"--wm-device {spec}: this process sees {count} CUDA GPU(s), cuda:0..cuda:{count - 1}")
+    elif kind == "mps" and not torch.backends.mps.is_available():
+        raise PreflightError(f"--wm-device {spec}: MPS is not available here; use --wm-device cpu")
+
+
+def models(settings: RunSettings) -> dict:
+    """Load every model of the run once (on the CPU), so a bad factory or checkpoint fails now; returns them by spec."""
+    from .wm import CheckpointError, load_model
+
+    loaded = {}
+    for spec in settings.models:
+        try:
+            loaded[spec] = load_model(spec, settings.env, settings.checkpoint, "cpu")
+        except (CheckpointError, ValueError) as err:
+            raise PreflightError(str(err)) from None
+    return loaded
+
+
+def simulator(settings: RunSettings, taskset, tasks: list) -> dict | None:  # noqa: ANN001 - tasks.TaskSet
+    """Render the run's start frames and compare them with the task set's digests.
+
+    ``None`` when every frame matches; with ``--wm-allow-drift`` the drift record the report keeps (and the
+    gate refuses); otherwise ``PreflightError`` naming both stacks and the ways forward.
+    """
+    from . import envs, stack
+    from .tasks import frame_sha
+
+    env = envs.make(settings.env)
+    try:
+        differ = [t.id for t in tasks if frame_sha(env.reset_to(t.start_state)) != t.start_frame_sha]
+    finally:
+        env.close()
+    if not differ:
+        return None
+    built, here = stack.describe(taskset.simulator), stack.describe(stack.simulator())
+    summary = (f"{len(differ)} of {len(tasks)} start frames render differently (first: {differ[0]}); task set built "
+               f"with {built}; this install has {here}")
+    if settings.allow_drift:
+        return {"summary": summary, "tasks": differ, "taskset_stack": taskset.simulator, "run_stack": stack.simulator()}
+    raise PreflightError(
+        f"{settings.env} task set: {summary}. Its replays and every committed number assume the stack it was built "
+        "with: install that stack (scripts/setup installs requirements.lock), or rebuild the task set on this one "
+        f"(python -m pytest_wmrobust.tasks build --env {settings.env} --out FILE), or pass --wm-allow-drift to run "
+        "anyway (recorded in the report, which the release gate then refuses)")
+
+
+def baseline_identity(settings: RunSettings, taskset, numerics: dict, baseline: dict) -> None:  # noqa: ANN001
+    """What a baseline must share with this run, checked before planning (the rest is checked after)."""
+    from .planning import PROFILES
+
+    tasks = list(settings.tasks) if isinstance(settings.tasks, tuple) else settings.tasks  # as JSON holds it
+    known = {"env": settings.env, "seed": settings.seed, "profile": settings.profile,
+             "planner": PROFILES[settings.profile].to_dict(),
+             "taskset": {"version": taskset.version, "tasks": tasks}, "numerics": numerics}
+    differ = [f"{k}: baseline {_short(baseline.get(k))}, this run {_short(v)}" for k, v in known.items()
+              if baseline.get(k) != v]
+    if baseline.get("simulator_drift"):
+        differ.append(f"the baseline ran with simulator drift ({baseline['simulator_drift'].get('summary')})")
+    if differ and not settings.compare_force:
+        raise PreflightError(f"--wm-compare {settings.compare}: the baseline ran other settings ({'; '.join(differ)}); "
+                             "rerun with the same ones, or pass --wm-compare-force")
+
+
+def _short(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 160 else text[:157] + "..."
+
+
+def is_controller(config) -> bool:  # noqa: ANN001 - pytest.Config
+    """True in the process that reports: the xdist controller, or a run without xdist."""
+    return not hasattr(config, "workerinput")  # (not the PYTEST_XDIST_WORKER variable: subprocesses inherit it)
