@@ -70,16 +70,19 @@ def claims(report: dict) -> list[Claim]:
             here, holds = decide()
             out.append(Claim(claim, paper, here, bool(holds)))
 
-    def attenuation():
-        rows = [(n, _internal(report, n)) for n in ("low_light", "overexposure")]
-        here = "; ".join(f"{n}: Stage 1 {s['d_repr']:.3g}, Stage 2 {s['residual']:.3g}, median rank {s['median_rank']:g}"
-                         for n, s in rows)
-        return here, all(s["residual"] < 0.1 and s["median_rank"] == 1 for _, s in rows)
+    def attenuated(*names: str):  # noqa: ANN202 - Stage 2 below 0.1 and median rank 1 for every one of ``names``
+        def decide() -> tuple[str, bool]:
+            rows = {n: _internal(report, n) for n in names}
+            here = "; ".join(f"{n}: Stage 1 {s['d_repr']:.3g}, Stage 2 {s['residual']:.3g}, median rank "
+                             f"{s['median_rank']:g}" for n, s in rows.items())
+            return here, all(s["residual"] < 0.1 and s["median_rank"] == 1 for s in rows.values())
+
+        return decide
 
     add(("low_light", "overexposure"),
         "Low-light and overexposure attenuate downstream: a Stage 1 shift, but Stage 2 falls below 0.1 and the "
         "median clean-winner rank stays 1.", "Stage 1 1.384 / 2.224; Stage 2 0.054 / 0.083; median rank 1 / 1",
-        attenuation)
+        attenuated("low_light", "overexposure"))
 
     def persistence():
         sc = _internal(report, "substitution_current")
@@ -229,14 +232,9 @@ def claims(report: dict) -> list[Claim]:
         "was clean, so initial-planning corruption is not necessary.", "first plan clean in 11/50 tasks; large-error "
         "cases in 2 of them", occlusion_split)
 
-    def quiet_temporal():
-        rows = {n: _internal(report, n) for n in ("frame_loss", "substitution_prior")}
-        here = "; ".join(f"{n}: Stage 1 {s['d_repr']:.3g}, Stage 2 {s['residual']:.3g}, median rank {s['median_rank']:g}"
-                         for n, s in rows.items())
-        return here, all(s["residual"] < 0.1 and s["median_rank"] == 1 for s in rows.values())
-
     add(("frame_loss", "substitution_prior"), "Frame loss and substitution-prior leave small Stage 2 values (below "
-        "0.1) and median rank 1.", "Stage 1 0.463 / 0.790; Stage 2 0.045 / 0.037; median rank 1 / 1", quiet_temporal)
+        "0.1) and median rank 1.", "Stage 1 0.463 / 0.790; Stage 2 0.045 / 0.037; median rank 1 / 1",
+        attenuated("frame_loss", "substitution_prior"))
 
     def prior_current():
         p, c = _internal(report, "substitution_prior"), _internal(report, "substitution_current")

@@ -263,6 +263,15 @@ def markdown(report: dict) -> str:
              f"Created {report['created']}; model digest `{report['model']['digest']}`; task set "
              f"`{(report['taskset']['version'] or '')[:16]}`; seed {report['seed']}; planner {report['planner']}; "
              f"thresholds from {report['thresholds']['source']}.", ""]
+    measures = report.get("measures") or {}
+    if measures.get("distance"):
+        lines += [f"Latent distance d: {measures['distance']}. d_step = {_fmt(report['d_step'])}: {measures['d_step']}. "
+                  f"{measures['residual']}.", ""]
+    if report.get("simulator_drift"):
+        lines += [f"**Simulator drift (--wm-allow-drift):** {report['simulator_drift']['summary']}. Not comparable by "
+                  "the release gate.", ""]
+    if report.get("interrupted"):
+        lines += ["**Interrupted run:** a partial report of the tests that finished.", ""]
     if report["conditions"]:
         lines += ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
         lines += ["| " + " | ".join(r) + " |" for r in rows(report)]

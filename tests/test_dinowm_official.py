@@ -6,6 +6,7 @@ pickled under the official names (``models.vit.ViTPredictor``,
 """
 
 import os
+import pickle
 import sys
 import types
 
@@ -90,3 +91,69 @@ def test_missing_parts_are_named(tmp_path, official_names):
     (folder / "hydra.yaml").unlink()
     with pytest.raises(CheckpointError, match="needs hydra.yaml, which is missing"):
         official.load_run_folder(folder, folder / "dinov2.pth", dinov2_cfg=SMALL)
+
+
+class _Plant:
+    """A pickle payload that creates a file when unpickled (the side effect each probe checks for)."""
+
+    def __init__(self, target):
+        self.target = str(target)
+
+    def __reduce__(self):
+        return (open, (self.target, "w"))
+
+
+def _legacy_raw(path, target):
+    with open(path, "wb") as f:
+        pickle.dump(_Plant(target), f)
+
+
+def _legacy_torch(path, target):
+    torch.save({"predictor": _Plant(target)}, path, _use_new_zipfile_serialization=False)
+
+
+def _legacy_sys_info(path, target):
+    """torch's legacy layout: magic number, protocol, then a sys_info record, each unpickled by torch itself."""
+    with open(path, "wb") as f:
+        pickle.dump(0x1950A86A20F9469CFC6C, f)
+        pickle.dump(1001, f)
+        pickle.dump(_Plant(target), f)
+
+
+def _legacy_tar(path, target):
+    import io
+    import tarfile
+
+    with tarfile.open(path, "w") as tar:
+        for name in ("sys_info", "pickle", "storages", "tensors"):
+            data = pickle.dumps(_Plant(target))
+            info = tarfile.TarInfo(name)
+            info.size = len(data)
+            tar.addfile(info, io.BytesIO(data))
+
+
+def _torchscript(path, target):
+    torch.jit.script(torch.nn.Linear(2, 2)).save(str(path))
+
+
+def _second_pickle(path, target):
+    import zipfile
+
+    torch.save({"epoch": 1}, path)
+    with zipfile.ZipFile(path, "a") as archive:
+        archive.writestr("archive/extra.pkl", pickle.dumps(_Plant(target)))
+
+
+@pytest.mark.parametrize("make, message", [
+    (_legacy_raw, "not torch's zip checkpoint format"), (_legacy_torch, "not torch's zip checkpoint format"),
+    (_legacy_sys_info, "not torch's zip checkpoint format"), (_legacy_tar, "not torch's zip checkpoint format"),
+    (_torchscript, "a TorchScript archive"), (_second_pickle, "a torch checkpoint holds one pickle, data.pkl"),
+])
+def test_no_checkpoint_container_runs_code(tmp_path, official_names, make, message):
+    folder, _ = run_folder(tmp_path, official_names)
+    target = tmp_path / "planted"
+    make(folder / "checkpoints" / "model_latest.pth", target)
+    assert not target.exists()
+    with pytest.raises(CheckpointError, match=f"refused: {message}"):
+        official.load_run_folder(folder, folder / "dinov2.pth", dinov2_cfg=SMALL)
+    assert not target.exists(), "a payload ran while the checkpoint was read"

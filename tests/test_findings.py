@@ -18,12 +18,12 @@ def report():
 
 def test_the_shipped_run_decides_every_finding_it_measures(report):
     found = findings.claims(report)
-    assert len(found) == 18
+    assert len(found) == 20
     undecided = [c.claim for c in found if c.holds is None]
     assert undecided == [found[-1].claim] and "recovery" in found[-1].claim  # a sensing run has no recovery pairs
     assert all(c.paper and c.here for c in found)
     held = sum(c.holds is True for c in found)
-    assert f"**{held} of 18 paper findings hold** ({17 - held} do not hold, 1 not measured)" in findings.markdown(report, "x")
+    assert f"**{held} of 20 paper findings hold** ({19 - held} do not hold, 1 not measured)" in findings.markdown(report, "x")
 
 
 def test_a_finding_that_fails_is_said_plainly(report):

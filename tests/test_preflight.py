@@ -121,3 +121,29 @@ def test_empty_gate_rule_and_non_finite_limits(pytester, checkpoint):
                           ("residual=inf", "*limit of residual must be a finite number >= 0, got inf*")):
         assert_usage_error(pytester, start(pytester, "--wm-compare=base.json", f"--wm-compare-fail={rule}", checkpoint=checkpoint),
                            pattern)
+
+
+DRIFT = '''
+import pytest_wmrobust.tasks
+
+pytest_wmrobust.tasks.frame_sha = lambda frame: "0" * 64  # as if this install rendered every frame differently
+'''
+
+
+def test_simulator_drift_stops_the_run_and_names_both_stacks(pytester, checkpoint):
+    pytester.makeconftest(DRIFT)
+    assert_usage_error(pytester, start(pytester, checkpoint=checkpoint),
+                       "*scene-drawer task set: 1 of 1 start frames render differently (first: scene-drawer-000); task "
+                       "set built with mujoco 4.0.1, dm_control 1.0.52, ogbench *; this install has mujoco *--wm-allow-drift*")
+
+
+def test_allowed_drift_is_recorded_and_the_gate_refuses_it(pytester, checkpoint):
+    pytester.makeconftest(DRIFT)
+    result = start(pytester, "--wm-allow-drift", "--wm-report=out", "--wm-cache=drift-cache", checkpoint=checkpoint)
+    assert result.ret in (pytest.ExitCode.OK, pytest.ExitCode.TESTS_FAILED)
+    result.stdout.fnmatch_lines(["*SIMULATOR DRIFT (--wm-allow-drift): 1 of 1 start frames render differently*"])
+    report = json.loads((pytester.path / "out" / "report.json").read_text())
+    assert report["simulator_drift"]["tasks"] == ["scene-drawer-000"]
+    (pytester.path / "conftest.py").unlink()  # this install renders as the task set says again
+    gated = start(pytester, "--wm-compare=out/report.json", checkpoint=checkpoint)
+    assert_usage_error(pytester, gated, "*the baseline ran with simulator drift*")

@@ -36,7 +36,7 @@ def run(pytester, suite, report, *extra):
 def test_a_failing_threshold_shrinks_to_the_bisected_boundary_and_repeats_under_xdist(pytester):
     result, serial = run(pytester, "fuzz", "serial", "-n", "0", "-k", "drawn")
     result.assert_outcomes(failed=1)
-    result.stdout.fnmatch_lines(["*low_light(gain=*) on scene-drawer-000: representation d_repr = * (threshold 0.3)*",
+    result.stdout.fnmatch_lines(["*low_light(gain=*) on scene-drawer-000: representation d_repr = * (needs d_repr < 0.3)*",
                                  "*examples = [[]{condition = \"low_light\", task = 0, gain = *}[]]*"])
     (found,) = serial["fuzz"]
     shrunk = found["params"]["gain"]

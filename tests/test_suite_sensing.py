@@ -56,23 +56,23 @@ def test_same_numbers_with_and_without_xdist(pytester, checkpoint):
     c = json.loads((pytester.path / "gateways" / "report.json").read_text())
     assert json.dumps(numbers(c), sort_keys=True) == json.dumps(numbers(a), sort_keys=True)
     # The paired design: each task's clean run is computed once per cache and reused by the other condition.
-    assert a["clean_runs"] == {"computed": 2, "reused": 2}
+    assert a["clean_runs"] == {"computed": 2, "reused": 2, "rejected": 0}
     assert b["clean_runs"]["computed"] + b["clean_runs"]["reused"] == 4 and b["clean_runs"]["computed"] == 0
 
 
 def test_terminal_table_reports_and_threshold_file(pytester, checkpoint):
     pytester.makefile(".toml", pyproject="[tool.wmrobust]\nresidual_max = 1e9\nrepr_max = 1e9\nsame_top_min = 0\n"
-                                         "dsr_lower_min = -2\n[tool.wmrobust.conditions.delay_5]\nrepr_max = -1\n")
+                                         "dsr_lower_min = -1\n[tool.wmrobust.conditions.delay_5]\nrepr_max = 1e-9\n")
     result = run(pytester, checkpoint, "--wm-report=out")
     result.assert_outcomes(passed=7, failed=1)
     result.stdout.fnmatch_lines([
-        "*Stage 1 D_repr = * >= -1.0 under delay_5; largest: scene-drawer-00*",
+        "*representation_shift under delay_5: d_repr = *, needs d_repr < 1e-09; largest: scene-drawer-00*",
         "*wmrobust: stage-wise sensing robustness*", "condition*S1 D_repr*S2 D5/Dctx*same-top*dSR [[]95% CI[]]*",
         "low_light *", "delay_5 *representation_shift*", "*clean runs computed 2, reused 2*",
         "FAILED *sensing.py::test_representation_shift[[]delay_5[]]*",
     ])
     report = json.loads((pytester.path / "out" / "report.json").read_text())
-    assert report["thresholds"]["values"]["delay_5"]["repr_max"] == -1.0
+    assert report["thresholds"]["values"]["delay_5"]["repr_max"] == 1e-9
     assert report["thresholds"]["values"]["low_light"]["repr_max"] == 1e9
     assert (pytester.path / "out" / "report.md").read_text().startswith("# wmrobust report: dinowm on scene-drawer")
     assert "data:image/png;base64," in (pytester.path / "out" / "report.html").read_text()
@@ -104,13 +104,14 @@ def test_release_gate_passes_on_itself_and_fails_on_a_regression(pytester, check
 @pytest.mark.parametrize("args, message", [
     (["--wm-compare=nothere.json"], "*--wm-compare *nothere.json: cannot read a report*"),
     (["--wm-compare=base/report.json", "--wm-compare-fail=speed=3"], "*bad rule 'speed=3'*"),
-    (["--wm-compare=base/report.json", "--wm-seed=5"], "*baseline ran other settings (seed: baseline 0, this run 5)*"),
+    (["--wm-compare=base/report.json", "--wm-seed=5"], "*baseline ran other settings (seed: baseline 0, this run 5; *"),
 ])
 def test_gate_refuses_bad_baselines_and_rules(pytester, checkpoint, args, message):
     (pytester.path / "base").mkdir()
     (pytester.path / "base" / "report.json").write_text(json.dumps(
         {"schema": "pytest-wmrobust/report", "version": 1, "env": "scene-drawer", "seed": 0, "profile": "smoke",
          "taskset": {"tasks": 2}, "conditions": {}}))
+    # (a baseline from an earlier stack, planner or task-set version is named in the same message)
     result = run(pytester, checkpoint, *args)
     assert result.ret == pytest.ExitCode.USAGE_ERROR
     result.stderr.fnmatch_lines([message])

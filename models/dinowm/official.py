@@ -242,6 +242,28 @@ class OfficialDinoWM(NormalisedActions, nn.Module):
         return (va - vb).pow(2).mean((-1, -2)) + self.alpha * (pa - pb).pow(2).mean(-1)
 
 
+def _check_container(path: Path) -> None:
+    """Refuse, before a byte is unpickled, every checkpoint container whose pickles would bypass the restricted unpickler.
+
+    Only torch's zip format hands its one pickle (``data.pkl``) to ``pickle_module``. Its legacy (non-zip) format
+    unpickles header and storage records with a reader of its own, and a TorchScript archive (``code/``,
+    ``constants.pkl``) goes to ``torch.jit.load``, whose ``__setstate__`` methods run at load.
+    """
+    import zipfile
+
+    if not zipfile.is_zipfile(path):
+        raise CheckpointError(f"{path}: refused: not torch's zip checkpoint format (a legacy torch file or a raw pickle "
+                              "is unpickled outside the restricted reader); re-save it with torch.save from torch >= 1.6")
+    with zipfile.ZipFile(path) as archive:
+        names = archive.namelist()
+    pickles = [n for n in names if n.endswith(".pkl")]
+    if any("/code/" in f"/{n}" or n.endswith("constants.pkl") for n in names):
+        raise CheckpointError(f"{path}: refused: a TorchScript archive (its code runs when it loads); DINO-WM saves "
+                              "with torch.save")
+    if [n.split("/")[-1] for n in pickles] != ["data.pkl"]:
+        raise CheckpointError(f"{path}: refused: a torch checkpoint holds one pickle, data.pkl; found {pickles}")
+
+
 def _hydra_int(text: str, key: str, default: int | None = None) -> int:
     match = re.search(rf"^\s*{key}:\s*(\d+)\s*$", text, re.M)
     if match is None:
@@ -264,6 +286,7 @@ def load_run_folder(folder: Path, dinov2: Path, device: str = "cpu", dinov2_cfg:
         raise CheckpointError(f"{hydra}: not UTF-8 text ({err.reason} at byte {err.start}); hydra writes UTF-8 YAML") from None
     if _hydra_int(text, "concat_dim", 1) != 1:
         raise CheckpointError(f"{hydra}: concat_dim 0 (action and proprio as extra tokens) is not supported; 1 is")
+    _check_container(ckpt)
     try:
         blob = torch.load(ckpt, map_location=device, pickle_module=RestrictedPickle, weights_only=False)
     except pickle.UnpicklingError as err:
