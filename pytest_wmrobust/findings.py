@@ -63,7 +63,8 @@ def claims(report: dict) -> list[Claim]:
     out: list[Claim] = []
 
     def add(names: tuple[str, ...], claim: str, paper: str, decide) -> None:  # noqa: ANN001 - () -> (str, bool)
-        gone = _missing(cond, *names)
+        gone = _missing(cond, *names) or (None if decide is not None else "not in this report (an older report "
+                                                                            "without the data this finding needs)")
         if gone:
             out.append(Claim(claim, paper, gone, None))
         else:
@@ -155,9 +156,8 @@ def claims(report: dict) -> list[Claim]:
         tops = "; ".join(f"{s}: {', '.join(o[:3])}" for s, o in orders.items())
         return f"most disruptive three per stage: {tops}. {'; '.join(rhos)}", len({tuple(o[:3]) for o in orders.values()}) > 1
 
-    if len(cond) >= 3:
-        add((), "The ordering of conditions changes between stages: internal diagnostics do not match the Stage 4 "
-            "point estimates.", "Figure 3: orderings differ across Stages 1-4", ordering)
+    add((), "The ordering of conditions changes between stages: internal diagnostics do not match the Stage 4 "
+        "point estimates.", "Figure 3: orderings differ across Stages 1-4", ordering if len(cond) >= 3 else None)
 
     def intervals():
         rows = {n: _outcome(report, n) for n in cond}
@@ -165,9 +165,8 @@ def claims(report: dict) -> list[Claim]:
         return (f"{len(rows) - len(excl)} of {len(rows)} intervals include 0" + (f"; not: {', '.join(excl)}" if excl else ""),
                 not excl)
 
-    if cond:
-        add((), "All paired 95% intervals of dSR include zero: no Stage 4 point estimate is evidence of a decrease, an "
-            "increase, or of no effect.", "all ten intervals include 0", intervals)
+    add((), "All paired 95% intervals of dSR include zero: no Stage 4 point estimate is evidence of a decrease, an "
+        "increase, or of no effect.", "all ten intervals include 0", intervals if cond else None)
     fams = {f: [n for n, r in cond.items() if r["condition"]["family"] == f] for f in ("visual", "temporal")}
 
     def opposite_means():
@@ -175,9 +174,9 @@ def claims(report: dict) -> list[Claim]:
         return (f"mean dSR appearance {_pct(mean['visual'])}, temporal {_pct(mean['temporal'])}",
                 mean["visual"] < 0 < mean["temporal"])
 
-    if all(fams.values()):
-        add((), "The two families have opposite mean dSR: appearance below zero, temporal above.",
-            "appearance conditions mostly lower success, some temporal ones raise it", opposite_means)
+    both = all(fams.values())
+    add((), "The two families have opposite mean dSR: appearance below zero, temporal above.",
+        "appearance conditions mostly lower success, some temporal ones raise it", opposite_means if both else None)
     trans = next(iter(report.get("transitions", {}).values()), {})
 
     def flips():
@@ -189,24 +188,24 @@ def claims(report: dict) -> list[Claim]:
                 f"{t['up_flips']}/{t['pairs'] - t['clean_successes']} (appearance vs temporal)")
         return here, down["visual"] >= 2 * down["temporal"] and down["visual"] > 0 and abs(up["visual"] - up["temporal"]) <= 0.1
 
-    if {"visual", "temporal"} <= set(trans):
-        add((), "Down-flips (clean success -> failure) are markedly more frequent under appearance conditions (at "
-            "least twice the temporal rate), while up-flips are similar (rates within 10 points).",
-            "down 32/150 vs 4/150; up 15/100 vs 13/100", flips)
+    counted = {"visual", "temporal"} <= set(trans)
+    add((), "Down-flips (clean success -> failure) are markedly more frequent under appearance conditions (at "
+        "least twice the temporal rate), while up-flips are similar (rates within 10 points).",
+        "down 32/150 vs 4/150; up 15/100 vs 13/100", flips if counted else None)
 
-        def large_errors():
-            v, t = trans["visual"], trans["temporal"]
-            downs = v["down_flips"] + t["down_flips"]
-            inside = v["down_flips_with_large_error"] + t["down_flips_with_large_error"]
-            here = (f"+40 mm among clean successes {v['large_error_increases_among_clean_successes']}/{v['clean_successes']}"
-                    f" vs {t['large_error_increases_among_clean_successes']}/{t['clean_successes']}; {inside} of {downs} "
-                    "down-flips inside them")
-            return here, (v["large_error_increases_among_clean_successes"] > t["large_error_increases_among_clean_successes"]
-                          and downs > 0 and inside >= 0.9 * downs)
+    def large_errors():
+        v, t = trans["visual"], trans["temporal"]
+        downs = v["down_flips"] + t["down_flips"]
+        inside = v["down_flips_with_large_error"] + t["down_flips_with_large_error"]
+        here = (f"+40 mm among clean successes {v['large_error_increases_among_clean_successes']}/{v['clean_successes']}"
+                f" vs {t['large_error_increases_among_clean_successes']}/{t['clean_successes']}; {inside} of {downs} "
+                "down-flips inside them")
+        return here, (v["large_error_increases_among_clean_successes"] > t["large_error_increases_among_clean_successes"]
+                      and downs > 0 and inside >= 0.9 * downs)
 
-        add((), "Terminal-error increases of 40 mm or more among clean successes are more frequent under appearance "
-            "conditions, and (nearly) every down-flip is one of them.", "32/150 vs 3/150; 35 of 36 down-flips",
-            large_errors)
+    add((), "Terminal-error increases of 40 mm or more among clean successes are more frequent under appearance "
+        "conditions, and (nearly) every down-flip is one of them.", "32/150 vs 3/150; 35 of 36 down-flips",
+        large_errors if counted else None)
 
     def any_increase():
         rate = {}
@@ -216,9 +215,8 @@ def claims(report: dict) -> list[Claim]:
         (a, na), (b, nb) = rate["visual"], rate["temporal"]
         return f"{a}/{na} vs {b}/{nb} (appearance vs temporal)", na > 0 and nb > 0 and abs(a / na - b / nb) <= 0.1
 
-    if all(fams.values()):
-        add((), "Any terminal-error increase among clean successes occurs at similar frequencies in both families "
-            "(within 10 points).", "85/150 vs 79/150", any_increase)
+    add((), "Any terminal-error increase among clean successes occurs at similar frequencies in both families "
+        "(within 10 points).", "85/150 vs 79/150", any_increase if both else None)
 
     def occlusion_split():
         rows = cond["transient_occlusion"]["per_task"]
@@ -230,7 +228,8 @@ def claims(report: dict) -> list[Claim]:
 
     add(("transient_occlusion",), "Under transient occlusion some large-error cases occur in tasks whose first plan "
         "was clean, so initial-planning corruption is not necessary.", "first plan clean in 11/50 tasks; large-error "
-        "cases in 2 of them", occlusion_split)
+        "cases in 2 of them", occlusion_split if all("first_window_clean" in r for r in
+                                                     cond.get("transient_occlusion", {}).get("per_task", [])) else None)
 
     add(("frame_loss", "substitution_prior"), "Frame loss and substitution-prior leave small Stage 2 values (below "
         "0.1) and median rank 1.", "Stage 1 0.463 / 0.790; Stage 2 0.045 / 0.037; median rank 1 / 1",
@@ -393,7 +392,8 @@ def markdown(report: dict, source: str, recovery: dict | None = None) -> str:
         found[-1] = recovery_claim(recovery)
     n = len(next(iter(report["conditions"].values()))["per_task"]) if report["conditions"] else 0
     lines = ["# Findings: the paper's quantitative findings on the shipped model", "",
-             f"Generated by `python -m pytest_wmrobust.findings {source}` from a real run: model "
+             f"Generated by `python -m pytest_wmrobust.findings {source}` from a real run (report created "
+             f"{report.get('created', '?')}): model "
              f"`{report['model']['spec']}` (digest `{(report['model']['digest'] or '')[:12]}`), env {report['env']}, "
              f"{n} tasks, seed {report['seed']}, planner {report['planner']} (profile {report.get('profile')}). Where the "
              "paper names no criterion, the one used is stated in the finding.", "", _header(found), ""]

@@ -57,7 +57,8 @@ def build_report(collector) -> dict:  # noqa: ANN001 - collector.Collector
             "d_step": "median over the whole task set (whatever --wm-tasks picks) of the clean one-step change "
                       "d(E(f_t), E(f_t+frameskip)) along the pre-rolls; Stage 1 values are in its units",
             "residual": "Stage 2 is the mean over tasks of the per-task ratio D5/Dcontext (residual_median: their "
-                        "median); tasks whose context did not shift have no ratio"},
+                        "median); tasks whose context did not shift have no ratio, and when no task's context "
+                        "shifted Stage 2 is 0 (nothing entered to persist)"},
         "models": {m: {k: r.get(k) for k in ("model_digest", "planner", "d_step", "distance")}
                    for m, r in collector.runs.items()},
         "thresholds": {"source": state.thresholds.source, "values": {

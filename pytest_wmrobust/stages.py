@@ -89,9 +89,12 @@ def aggregate_internal(per_task: list[InternalStages]) -> dict:
         return float(np.mean(values)) if values else float("nan")
 
     residuals = [s.residual for s in per_task if s.residual == s.residual]
+    residual = mean("residual")  # the mean of per-task ratios D5/Dcontext over the tasks whose context shifted
+    if not residuals and per_task and all(s.d_context == 0 and s.d5 == 0 for s in per_task):
+        residual = 0.0  # no context shifted anywhere: nothing entered, so nothing persisted (not "unmeasured")
     return {
         "d_repr": mean("d_repr"), "d0_current": mean("d0_current"), "d_context": mean("d_context"), "d5": mean("d5"),
-        "residual": mean("residual"),  # the mean of per-task ratios D5/Dcontext (tasks whose context shifted)
+        "residual": residual,
         "residual_median": float(np.median(residuals)) if residuals else float("nan"),
         "median_rank": float(np.median(ranks)), "worst_rank": int(ranks.max()),
         "same_top": int(sum(s.same_top for s in per_task)), "same_top_fraction": float(np.mean([s.same_top for s in per_task])),

@@ -18,12 +18,19 @@ def report():
 
 def test_the_shipped_run_decides_every_finding_it_measures(report):
     found = findings.claims(report)
-    assert len(found) == 20
-    undecided = [c.claim for c in found if c.holds is None]
-    assert undecided == [found[-1].claim] and "recovery" in found[-1].claim  # a sensing run has no recovery pairs
-    assert all(c.paper and c.here for c in found)
+    assert len(found) == 20 and all(c.paper and c.here for c in found)
+    assert found[-1].holds is None and "recovery" in found[-1].claim  # a sensing run has no recovery pairs
+    undecided = [c for c in found if c.holds is None]
+    assert all(c.here.startswith(("not measured", "not in this report")) for c in undecided)  # said, never guessed
     held = sum(c.holds is True for c in found)
-    assert f"**{held} of 20 paper findings hold** ({19 - held} do not hold, 1 not measured)" in findings.markdown(report, "x")
+    assert (f"**{held} of 20 paper findings hold** ({20 - len(undecided) - held} do not hold, {len(undecided)} not "
+            "measured)") in findings.markdown(report, "x")
+
+
+def test_every_finding_is_decided_on_a_current_report():
+    current = json.loads((FULL.parent.parent / "example-report" / "report.json").read_text())
+    found = findings.claims(current)
+    assert [c.holds is None for c in found] == [False] * 19 + [True]
 
 
 def test_a_finding_that_fails_is_said_plainly(report):

@@ -1,7 +1,7 @@
 """The fuzz and frontier suites on the shipped model: failures shrink to their boundary, bisection matches a
 dense sweep, and the quick profile repeats exactly with and without xdist.
 
-Thresholds are set so that only Stage 1 of low_light can fail (``repr_max`` 0.3,
+Thresholds are set so that only Stage 1 of low_light can fail (``repr_max`` 0.25,
 the others unreachable); one task and the smoke planner keep runs short.
 """
 
@@ -21,7 +21,7 @@ THRESHOLDS = """
 residual_max = 1000.0
 same_top_min = 0.0
 [tool.wmrobust.conditions.low_light]
-repr_max = 0.3
+repr_max = 0.25
 """
 
 
@@ -36,11 +36,11 @@ def run(pytester, suite, report, *extra):
 def test_a_failing_threshold_shrinks_to_the_bisected_boundary_and_repeats_under_xdist(pytester):
     result, serial = run(pytester, "fuzz", "serial", "-n", "0", "-k", "drawn")
     result.assert_outcomes(failed=1)
-    result.stdout.fnmatch_lines(["*low_light(gain=*) on scene-drawer-000: representation d_repr = * (needs d_repr < 0.3)*",
+    result.stdout.fnmatch_lines(["*low_light(gain=*) on scene-drawer-000: representation d_repr = * (needs d_repr < 0.25)*",
                                  "*examples = [[]{condition = \"low_light\", task = 0, gain = *}[]]*"])
     (found,) = serial["fuzz"]
     shrunk = found["params"]["gain"]
-    assert found["failed"]["representation"]["value"] >= 0.3
+    assert found["failed"]["representation"]["value"] >= 0.25
 
     _, bisected = run(pytester, "frontier", "frontier", "-n", "0", "--wm-frontier-steps=6")
     (point,) = [f for f in bisected["frontier"] if f["stage"] == "representation"]
