@@ -26,6 +26,10 @@ class Collector:
         self._sent: set[str] = set()
         self.is_worker = hasattr(config, "workerinput")
         self.comparisons: list = []
+        self.gate_error: str | None = None  # why the gate failed without (or before) comparing
+        self.gate_notes: list[str] = []  # models and conditions on one side only
+        self.interrupted = False
+        self.report_folder = None  # where the report went (``DIR.interrupted`` for a partial run beside a complete one)
 
     @pytest.hookimpl(wrapper=True)
     def pytest_runtest_makereport(self, item: pytest.Item, call: pytest.CallInfo):  # noqa: ANN201
@@ -63,14 +67,14 @@ class Collector:
         if "run" in payload:
             self.runs[payload["run"]["model"]] = payload["run"]
 
-    gate_error: str | None = None
-    gate_notes: list[str] = []
-
     def _run_gate(self) -> bool:
         """Compare with the baseline; True when the gate fails (a regression, or nothing comparable)."""
         from . import gate
         from .report import build_report
 
+        if not self.results:
+            self.gate_error = "release gate: this run measured no condition, so there is nothing to compare"
+            return True
         baseline, rules = self.state.gate
         current = build_report(self)
         differ = gate.mismatches(current, baseline)
@@ -95,18 +99,12 @@ class Collector:
             self.clean[key] += counts[key]
         self.interrupted = exitstatus == pytest.ExitCode.INTERRUPTED
         if self.state.gate is not None and not self.interrupted:
-            failed = self._run_gate() if self.results else True
-            if not self.results:
-                self.gate_error = "release gate: this run measured no condition, so there is nothing to compare"
-            if failed and session.exitstatus == pytest.ExitCode.OK:
+            if self._run_gate() and session.exitstatus == pytest.ExitCode.OK:
                 session.exitstatus = pytest.ExitCode.TESTS_FAILED  # the gate's verdict, as syrupy sets its own
         if self.state.settings.report is not None and self.has_results:
             from .report import build_report, write_reports
 
             self.report_folder = write_reports(build_report(self), self.state.settings.report)
-
-    interrupted = False
-    report_folder = None
 
     @pytest.hookimpl(optionalhook=True)
     def pytest_configure_node(self, node) -> None:  # noqa: ANN001 - xdist's WorkerController
