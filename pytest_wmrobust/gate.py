@@ -17,6 +17,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 # metric -> (stage section in the report, key, direction in which it gets worse)
 METRICS: dict[str, tuple[str, str, str]] = {
@@ -98,9 +99,13 @@ def load_baseline(path: Path) -> dict:
     return report
 
 
-def mismatches(current: dict, baseline: dict) -> list[str]:
-    """Settings that differ between two reports (each makes the comparison meaningless), and simulator drift."""
-    out = [f"{key}: baseline {baseline.get(key)!r}, this run {current.get(key)!r}" for key in IDENTITY
+def mismatches(current: dict, baseline: dict, short: Callable[[object], str] = repr) -> list[str]:
+    """Settings that differ between two reports (each makes the comparison meaningless), and simulator drift.
+
+    The one identity check: run before planning on what is known then (``preflight.baseline_identity``)
+    and after it on the whole report.
+    """
+    out = [f"{key}: baseline {short(baseline.get(key))}, this run {short(current.get(key))}" for key in IDENTITY
            if current.get(key) != baseline.get(key)]
     for side, report in (("baseline", baseline), ("this run", current)):
         if report.get("simulator_drift"):

@@ -115,7 +115,27 @@ class _SuiteFiles:
             return collection_path != self.path
         return None
 
+    @pytest.hookimpl(tryfirst=True)
+    def pytest_collect_directory(self, path, parent):  # noqa: ANN001, ANN201
+        # a plain folder, not a Package: pytest would import its __init__.py as top-level ``suites``
+        if path == self.path.parent:
+            return pytest.Dir.from_parent(parent, path=path)
+        return None
+
     def pytest_collect_file(self, file_path, parent):  # noqa: ANN001, ANN201
         if file_path == self.path:
-            return pytest.Module.from_parent(parent, path=file_path)
+            return _SuiteModule.from_parent(parent, path=file_path)
         return None
+
+
+class _SuiteModule(pytest.Module):
+    """A suite file imported under its one package name, ``pytest_wmrobust.suites.<name>``.
+
+    pytest's own import would name it after the folders above it (``suites.sensing`` in the repo),
+    a second module object for one file.
+    """
+
+    def _getobj(self):  # noqa: ANN202 - the module
+        import importlib
+
+        return importlib.import_module(f"pytest_wmrobust.suites.{self.path.stem}")

@@ -113,17 +113,14 @@ def simulator(settings: RunSettings, taskset, tasks: list) -> dict | None:  # no
 
 
 def baseline_identity(settings: RunSettings, taskset, numerics: dict, baseline: dict) -> None:  # noqa: ANN001
-    """What a baseline must share with this run, checked before planning (the rest is checked after)."""
+    """The gate's identity check (``gate.mismatches``) on what is known before planning; the rest is checked after."""
+    from .gate import mismatches
     from .planning import PROFILES
 
     tasks = list(settings.tasks) if isinstance(settings.tasks, tuple) else settings.tasks  # as JSON holds it
-    known = {"env": settings.env, "seed": settings.seed, "profile": settings.profile,
-             "planner": PROFILES[settings.profile].to_dict(),
+    known = {"env": settings.env, "seed": settings.seed, "planner": PROFILES[settings.profile].to_dict(),
              "taskset": {"version": taskset.version, "tasks": tasks}, "numerics": numerics}
-    differ = [f"{k}: baseline {_short(baseline.get(k))}, this run {_short(v)}" for k, v in known.items()
-              if baseline.get(k) != v]
-    if baseline.get("simulator_drift"):
-        differ.append(f"the baseline ran with simulator drift ({baseline['simulator_drift'].get('summary')})")
+    differ = mismatches(known, baseline, short=_short)
     if differ and not settings.compare_force:
         raise PreflightError(f"--wm-compare {settings.compare}: the baseline ran other settings ({'; '.join(differ)}); "
                              "rerun with the same ones, or pass --wm-compare-force")

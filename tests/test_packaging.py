@@ -45,3 +45,25 @@ def test_installed_wheel_runs_from_an_empty_directory(wheel, tmp_path):
     helped = subprocess.run([sys.executable, "-m", "pytest", "-p", "no:benchmark", "--help"], cwd=empty, env=env, capture_output=True, text=True)
     assert helped.returncode == 0 and "--wm=MODEL" in helped.stdout
     assert not any(empty.iterdir())  # pytest-benchmark (not ours) would write .benchmarks, hence -p no:benchmark
+
+
+@pytest.mark.parametrize("folder", ["suites", "fixtures", "models"])
+def test_top_level_folders_import_under_the_package_name_only(folder):
+    """From the repo root, ``import models`` would give a second class object per file: it is refused, by name."""
+    code = f"import pytest_wmrobust.{folder}\ntry:\n    import {folder}\nexcept ImportError as e:\n    print(e)\n"
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    assert f"is the package pytest_wmrobust.{folder}; import it under that name, not '{folder}'" in out
+
+
+@pytest.mark.slow
+def test_a_suite_file_is_collected_under_its_package_name(pytester):
+    """pytest's own import would call the repo's suite file ``suites.sensing``; the plugin imports it as the package's."""
+    pytester.makeconftest("""
+        import sys
+        def pytest_collection_finish(session):
+            print("MODULES", sorted(m for m in sys.modules if m.endswith("sensing")))
+    """)
+    result = pytester.runpytest_subprocess("--wm=dinowm", "--suite=sensing", "--collect-only", "-q", "-s",
+                                           "--wm-tasks=1", "-p", "no:cacheprovider")
+    assert result.ret == 0, result.stdout.str()
+    result.stdout.fnmatch_lines(["MODULES ['pytest_wmrobust.suites.sensing']"])
