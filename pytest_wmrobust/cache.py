@@ -1,7 +1,8 @@
 """The run cache: results computed once and reused by every condition, worker and later run.
 
-Two kinds live under ``<cache>/``: ``clean/`` (the paired design's clean
-episodes, one per task) and ``d_step/`` (a model's step scale on a task set).
+Three kinds live under ``<cache>/``: ``clean/`` (the paired design's clean
+episodes, one per task), ``degraded/`` (one condition's episode and Stages 1-3
+on one task) and ``d_step/`` (a model's step scale on a task set).
 An entry is a JSON file named by the sha256 of everything that determines it
 (model digest, task set, seed, planner, numeric stack, ...). It carries its
 schema version and a digest of its own content; an entry that does not parse,
@@ -9,6 +10,8 @@ is of another schema, answers other key fields, fails its digest or its shape
 check is recomputed (and counted as rejected), never trusted and never fatal.
 Writes are atomic, under a per-key file lock so two xdist workers never compute
 the same entry twice; a read-only cache still serves what it holds.
+``get_all`` leaves an entry another worker is computing to it and takes the
+next, so two workers on one condition split its tasks instead of queueing.
 """
 
 from __future__ import annotations
@@ -51,6 +54,17 @@ class RunCache:
 
     def get(self, fields: dict, compute: Callable[[], dict], valid: Callable[[dict], bool]) -> dict:
         """The value for ``fields``: a trusted entry if one exists, else ``compute()``, stored for next time."""
+        value = self._get(fields, compute, valid, wait=True)
+        assert value is not None  # (waiting never gives up on a busy entry)
+        return value
+
+    def get_all(self, jobs: list[tuple[dict, Callable[[], dict], Callable[[dict], bool]]]) -> list[dict]:
+        """``get`` for each ``(fields, compute, valid)``; entries busy in another process are read once it is done."""
+        values = [self._get(*job, wait=False) for job in jobs]
+        return [v if v is not None else self.get(*job) for v, job in zip(values, jobs, strict=True)]
+
+    def _get(self, fields: dict, compute: Callable[[], dict], valid: Callable[[dict], bool], wait: bool) -> dict | None:
+        """The value, or None when ``wait`` is off and another process holds the entry's lock (it is computing it)."""
         key = self.key(fields)
         if key in self.memory:
             self.reused += 1
@@ -58,11 +72,15 @@ class RunCache:
         path = self.root / f"{key}.json"
         value = self._read(key, path, fields, valid)  # writes are atomic, so a lock-free read sees a whole file or none
         if value is None:
-            lock = FileLock(str(self.root / f"{key}.lock"), timeout=LOCK_TIMEOUT_S)
+            lock: FileLock | None = FileLock(str(self.root / f"{key}.lock"), timeout=LOCK_TIMEOUT_S if wait else 0)
             try:
                 lock.acquire()
-            except (OSError, Timeout):
+            except Timeout:
+                if not wait:
+                    return None
                 lock = None
+            except OSError:
+                lock = None  # an unwritable cache: compute without the lock
             try:
                 value = self._read(key, path, fields, valid) if lock is not None else None  # computed meanwhile?
                 if value is None:

@@ -12,6 +12,9 @@ import pytest
 from .run_state import RUN, RunState
 
 
+RUN_KINDS = ("clean", "degraded")  # the run cache's episode kinds, counted in the report
+
+
 class Collector:
     """Registered as a plugin object in active runs only."""
 
@@ -22,7 +25,7 @@ class Collector:
         self.checks: list[dict] = []
         self.findings: dict[str, list[dict]] = {}  # fuzz failures, directional reversals, breaking points
         self.runs: dict[str, dict] = {}  # per model: digest, planner, d_step, ...
-        self.clean = {"computed": 0, "reused": 0, "rejected": 0}
+        self.runs = {kind: {"computed": 0, "reused": 0, "rejected": 0} for kind in RUN_KINDS}
         self._sent: set[str] = set()
         self.is_worker = hasattr(config, "workerinput")
         self.comparisons: list = []
@@ -91,12 +94,11 @@ class Collector:
 
     def pytest_sessionfinish(self, session: pytest.Session, exitstatus: int) -> None:
         """Workers hand over their cache counts; the controller gates, sets the exit status and writes the report."""
-        counts = self._own_clean_counts()
+        counts = self._own_run_counts()
         if self.is_worker:
-            self.config.workeroutput["wmrobust_clean"] = counts
+            self.config.workeroutput["wmrobust_runs"] = counts
             return
-        for key in self.clean:
-            self.clean[key] += counts[key]
+        self._add_run_counts(counts)
         self.interrupted = exitstatus == pytest.ExitCode.INTERRUPTED
         if self.state.gate is not None and not self.interrupted:
             if self._run_gate() and session.exitstatus == pytest.ExitCode.OK:
@@ -107,15 +109,10 @@ class Collector:
             self.report_folder = write_reports(build_report(self), self.state.settings.report)
 
     @pytest.hookimpl(optionalhook=True)
-    def pytest_configure_node(self, node) -> None:  # noqa: ANN001 - xdist's WorkerController
-        node.workerinput["wmrobust_loadgroup"] = getattr(self.config.option, "dist", "no") == "loadgroup"
-
-    @pytest.hookimpl(optionalhook=True)
     def pytest_testnodedown(self, node, error) -> None:  # noqa: ANN001 - xdist's WorkerController
-        counts = getattr(node, "workeroutput", {}).get("wmrobust_clean")
+        counts = getattr(node, "workeroutput", {}).get("wmrobust_runs")
         if counts:
-            for key in self.clean:
-                self.clean[key] += counts[key]
+            self._add_run_counts(counts)
 
     def pytest_terminal_summary(self, terminalreporter) -> None:  # noqa: ANN001
         if self.is_worker:
@@ -145,12 +142,19 @@ class Collector:
     def has_results(self) -> bool:
         return bool(self.results or self.findings)
 
-    def _own_clean_counts(self) -> dict:
-        counts = {"computed": 0, "reused": 0, "rejected": 0}
+    def _own_run_counts(self) -> dict:
+        """Episodes this process computed, reused and rejected, per run-cache kind (clean, degraded)."""
+        counts = {kind: {"computed": 0, "reused": 0, "rejected": 0} for kind in RUN_KINDS}
         for session in self.state.sessions.values():  # only the sessions this process built
-            cache = session.__dict__.get("clean_cache")
-            if cache is not None:
-                counts["computed"] += cache.computed
-                counts["reused"] += cache.reused
-                counts["rejected"] += len(cache.rejected)
+            for kind in RUN_KINDS:
+                cache = session.__dict__.get(f"{kind}_cache")
+                if cache is not None:
+                    counts[kind]["computed"] += cache.computed
+                    counts[kind]["reused"] += cache.reused
+                    counts[kind]["rejected"] += len(cache.rejected)
         return counts
+
+    def _add_run_counts(self, counts: dict) -> None:
+        for kind, numbers in counts.items():
+            for key, value in numbers.items():
+                self.runs[kind][key] += value

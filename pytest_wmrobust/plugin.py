@@ -44,13 +44,6 @@ def pytest_configure(config: pytest.Config) -> None:
     config.pluginmanager.register(frontier, "wmrobust-frontier")
     fuzz_profiles.register(settings.fuzz_profile, settings.cache)
     config.pluginmanager.register(Collector(config), "wmrobust-collector")
-    # A condition's stage tests share one computation: keep them on one worker (xdist's loadgroup).
-    # Workers re-parse the command line, so the controller tells them through workerinput.
-    if hasattr(config, "workerinput"):
-        if config.workerinput.get("wmrobust_loadgroup"):
-            config.option.loadgroup = True
-    elif getattr(config.option, "dist", "no") == "load":
-        config.option.dist = "loadgroup"
     if settings.suite is not None:
         _collect_suite(config, settings.suite)
 

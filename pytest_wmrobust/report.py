@@ -64,7 +64,7 @@ def build_report(collector) -> dict:  # noqa: ANN001 - collector.Collector
         "thresholds": {"source": state.thresholds.source, "values": {
             k: state.thresholds.resolved([results[k]["condition"]["name"]], results[k]["model"] or settings.wm)[
                 results[k]["condition"]["name"]] for k in ordered}},
-        "clean_runs": dict(collector.clean),
+        "clean_runs": dict(collector.runs["clean"]), "degraded_runs": dict(collector.runs["degraded"]),
         "conditions": {k: results[k] for k in ordered},
         "checks": sorted(collector.checks, key=lambda c: c["test"]),
         "fuzz": sorted(collector.findings.get("fuzz", []), key=lambda f: f["test"]),
@@ -128,11 +128,13 @@ def terminal_table(report: dict) -> str:
     if report["conditions"]:
         lines += text_table(HEADER, rows(report))
     lines += _findings_text(report)
-    clean = report["clean_runs"]
+    clean, degraded = report["clean_runs"], report.get("degraded_runs") or {"computed": 0, "reused": 0}
     lines.append(f"model {report['model']['spec']} ({(report['model']['digest'] or '')[:12]}), env {report['env']}, "
                  f"seed {report['seed']}, planner {report['planner']}, d_step {_fmt(report['d_step'])} (whole task set); "
-                 f"clean runs computed {clean['computed']}, reused {clean['reused']}"
-                 + (f", {clean['rejected']} cache entries rejected and recomputed" if clean.get("rejected") else ""))
+                 f"clean runs computed {clean['computed']}, reused {clean['reused']}; degraded runs computed "
+                 f"{degraded['computed']}, reused {degraded['reused']}"
+                 + (f"; {rejected} cache entries rejected and recomputed" if (rejected := clean.get("rejected", 0)
+                    + degraded.get("rejected", 0)) else ""))
     if report.get("measures", {}).get("distance"):
         lines.append(f"latent distance d: {report['measures']['distance']}; Stage 2 = mean of per-task D5/Dcontext")
     if report.get("simulator_drift"):
@@ -276,8 +278,9 @@ def markdown(report: dict) -> str:
     if report["conditions"]:
         lines += ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
         lines += ["| " + " | ".join(r) + " |" for r in rows(report)]
-        lines += ["", f"Clean runs computed {report['clean_runs']['computed']}, reused {report['clean_runs']['reused']}.",
-                  ""]
+        degraded = report.get("degraded_runs") or {"computed": 0, "reused": 0}
+        lines += ["", f"Clean runs computed {report['clean_runs']['computed']}, reused {report['clean_runs']['reused']}; "
+                  f"degraded runs computed {degraded['computed']}, reused {degraded['reused']}.", ""]
     if report["conditions"] and wants_table2(report):
         lines += ["## By model", "", "Stage 1 normalised within each model; success: degraded successes / tasks "
                   "(planner-exposed subset).", "", "| " + " | ".join(TABLE2_HEADER) + " |", "|" + "---|" * len(TABLE2_HEADER)]

@@ -1,8 +1,10 @@
 """The run's state: the environment, model, planner and task set, and every condition's stage results.
 
-One ``WmSession`` per pytest process (controller or xdist worker). Results of a
-condition are computed once, the first time one of its stage tests asks, and
-reused by the others; clean runs and d_step go through :class:`~.cache.RunCache`.
+One ``WmSession`` per pytest process (controller or xdist worker). A condition's
+results are gathered the first time one of its stage tests asks, from one entry
+per task in :class:`~.cache.RunCache` (as are clean runs and d_step): workers
+that ask for the same condition split its tasks, and every worker and later run
+reuses what is stored, so the numbers never depend on who computed them.
 Data flows one way: env -> sensing -> model -> planner -> stages -> report.
 """
 
@@ -98,6 +100,12 @@ class WmSession:
         return RunCache(self.cache_dir, "clean")
 
     @cached_property
+    def degraded_cache(self):  # noqa: ANN201 - cache.RunCache
+        from .cache import RunCache
+
+        return RunCache(self.cache_dir, "degraded")
+
+    @cached_property
     def d_step(self) -> float:
         """The model's clean one-step change over the whole task set (never the run's subset), computed once, cached."""
         from .cache import RunCache
@@ -160,47 +168,69 @@ class WmSession:
             self._goals[task.id] = self.agent.goal(task)
         return self._goals[task.id]
 
-    def clean_episode(self, task) -> dict:  # noqa: ANN001 - tasks.Task
-        fields = self.run_fields() | {"task": task.id}
+    def _clean_job(self, task) -> tuple:  # noqa: ANN001 - tasks.Task
         from .closed_loop import Episode
 
-        return self.clean_cache.get(
-            fields, lambda: self.agent.run(task, self.taskset, None, self.settings.seed).to_dict(), Episode.is_record)
+        return (self.run_fields() | {"task": task.id},
+                lambda: self.agent.run(task, self.taskset, None, self.settings.seed).to_dict(), Episode.is_record)
 
     @cached_property
     def solved_tasks(self) -> list:
         """The run's tasks this model solves under clean sensing (clean runs cached as for every condition)."""
-        return [t for t in self.tasks if self.clean_episode(t)["success"]]
+        clean = self.clean_cache.get_all([self._clean_job(t) for t in self.tasks])
+        return [t for t, ep in zip(self.tasks, clean, strict=True) if ep["success"]]
 
     def condition(self, name: str, clean_solved_only: bool = False) -> ConditionResult:
-        """Stages 1-4 of condition ``name`` on every task, or on the clean-solved ones (computed on first request)."""
+        """Stages 1-4 of condition ``name`` on every task, or on the clean-solved ones (gathered on first request)."""
         if (name, clean_solved_only) in self.results:
             return self.results[name, clean_solved_only]
-        import numpy as np
-
         from . import degradations
         from .closed_loop import Episode
 
         cond = degradations.make(name)
-        agent, result = self.agent, ConditionResult(cond.to_dict(), self.model, clean_solved_only)
+        result = ConditionResult(cond.to_dict(), self.model, clean_solved_only)
         tasks = self.solved_tasks if clean_solved_only else self.tasks
         if not tasks:
             raise ValueError(f"{self.model} solves none of the {len(self.tasks)} {self.settings.env} tasks under clean "
                              "sensing, so no task is left to degrade")
+        cleans = self.clean_cache.get_all([self._clean_job(t) for t in tasks])
+        jobs = [(self.run_fields() | {"task": t.id, "condition": cond.to_dict()},
+                 lambda t=t: self._degraded_task(t, cond), _is_degraded_record) for t in tasks]
         internal, clean_eps, deg_eps = [], [], []
-        for task in tasks:
-            clean = Episode(**self.clean_episode(task))
-            degraded = agent.run(task, self.taskset, cond, self.settings.seed)
-            s = stages.internal_stages(agent, degraded.first_call, self.goal(task), self.d_step)
-            internal.append(s)
+        for task, clean_record, entry in zip(tasks, cleans, self.degraded_cache.get_all(jobs), strict=True):
+            clean, degraded = Episode(**clean_record), Episode(**entry["degraded"])
+            internal.append(stages.InternalStages(**entry["internal"]))
             clean_eps.append(clean)
             deg_eps.append(degraded)
-            call = degraded.first_call
-            result.per_task.append({"task": task.id, "direction": task.direction, **s.to_dict(),
-                                    "first_window_clean": bool(np.array_equal(call.window.frames, call.clean_window.frames)),
-                                    "clean": clean.to_dict(), "degraded": degraded.to_dict()})
+            result.per_task.append({"task": task.id, "direction": task.direction, **entry["internal"],
+                                    "first_window_clean": entry["first_window_clean"],
+                                    "clean": clean.to_dict(), "degraded": entry["degraded"]})
         result.stage123 = stages.aggregate_internal(internal)
         result.stage4 = stages.outcome(clean_eps, deg_eps)
         result.exposure = stages.exposure(clean_eps, deg_eps)
         self.results[name, clean_solved_only] = result
         return result
+
+    def _degraded_task(self, task, cond) -> dict:  # noqa: ANN001 - tasks.Task, degradations.Condition
+        """One task under one condition: the closed-loop episode and Stages 1-3 of its first planning call."""
+        import numpy as np
+
+        degraded = self.agent.run(task, self.taskset, cond, self.settings.seed)
+        call = degraded.first_call
+        internal = stages.internal_stages(self.agent, call, self.goal(task), self.d_step)
+        return {"internal": internal.to_dict(), "degraded": degraded.to_dict(),
+                "first_window_clean": bool(np.array_equal(call.window.frames, call.clean_window.frames))}
+
+
+def _is_degraded_record(value: dict) -> bool:
+    """Is a cached degraded entry whole and of the right types (checked before it is used)?"""
+    from dataclasses import fields
+
+    from .closed_loop import Episode
+
+    internal = value["internal"]
+    types = {f.name: f.type for f in fields(stages.InternalStages)}
+    return (set(value) == {"internal", "degraded", "first_window_clean"} and isinstance(value["first_window_clean"], bool)
+            and Episode.is_record(value["degraded"]) and set(internal) == set(types)
+            and all(isinstance(internal[k], bool) if t == "bool" else
+                    (type(internal[k]) is int if t == "int" else isinstance(internal[k], float)) for k, t in types.items()))

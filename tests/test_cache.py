@@ -96,3 +96,47 @@ def test_a_cache_root_that_cannot_be_made_still_computes(tmp_path):
     compute, calls = counting()
     cache = RunCache(tmp_path / "file", "clean")  # the root is under a plain file
     assert cache.get(FIELDS, compute, valid)["success"] is True and cache.unwritable
+
+
+def test_get_all_leaves_a_busy_entry_to_its_owner_and_reads_it_when_done(tmp_path):
+    """Two workers on one condition split its tasks: an entry whose lock another process holds is skipped, then read."""
+    import subprocess
+    import sys
+    import textwrap
+    import time
+
+    from filelock import FileLock
+
+    cache = RunCache(tmp_path, "degraded")
+    fields = [FIELDS | {"task": f"scene-drawer-00{i}"} for i in range(3)]
+    lock = FileLock(str(cache.root / f"{cache.key(fields[1])}.lock"))
+    owner = textwrap.dedent(f"""
+        import time
+        from filelock import FileLock
+        from pathlib import Path
+        from pytest_wmrobust.cache import RunCache
+        lock = FileLock({str(lock.lock_file)!r}); lock.acquire()
+        Path({str(tmp_path / "held")!r}).touch()
+        time.sleep(2)
+        RunCache(Path({str(tmp_path)!r}), "degraded")._write({cache.key(fields[1])!r},
+            Path({str(entry_path(cache).parent / (cache.key(fields[1]) + ".json"))!r}), {fields[1]!r},
+            {{"success": False, "error_mm": 99.0}})
+        lock.release()
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", owner])
+    try:
+        while not (tmp_path / "held").exists():
+            assert proc.poll() is None, "the lock owner ended early"
+            time.sleep(0.05)
+        order = []
+
+        def job(i):
+            return fields[i], lambda: order.append(i) or {"success": True, "error_mm": float(i)}, valid
+
+        values = cache.get_all([job(0), job(1), job(2)])
+    finally:
+        proc.wait(timeout=30)
+    assert order == [0, 2]  # the busy entry was not computed a second time
+    assert values == [{"success": True, "error_mm": 0.0}, {"success": False, "error_mm": 99.0},
+                      {"success": True, "error_mm": 2.0}]
+    assert (cache.computed, cache.reused) == (2, 1)

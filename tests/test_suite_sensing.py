@@ -41,9 +41,10 @@ def numbers(report):
 
 
 def test_same_numbers_with_and_without_xdist(pytester, checkpoint):
-    serial = run(pytester, checkpoint, "--wm-report=serial", "-n", "0")
-    parallel = run(pytester, checkpoint, "--wm-report=parallel", "-n", "2")
-    assert serial.ret in (0, 1) and parallel.ret in (0, 1)
+    """Each run has its own cache, so every number below was computed by the run that reports it."""
+    serial = run(pytester, checkpoint, "--wm-report=serial", "--wm-cache=c0", "-n", "0")
+    parallel = run(pytester, checkpoint, "--wm-report=parallel", "--wm-cache=c2", "-n", "2")
+    assert serial.ret == parallel.ret and serial.ret in (pytest.ExitCode.OK, pytest.ExitCode.TESTS_FAILED)
     a = json.loads((pytester.path / "serial" / "report.json").read_text())
     b = json.loads((pytester.path / "parallel" / "report.json").read_text())
     for r in (a, b):
@@ -51,13 +52,21 @@ def test_same_numbers_with_and_without_xdist(pytester, checkpoint):
     assert json.dumps(numbers(a), sort_keys=True) == json.dumps(numbers(b), sort_keys=True)
     assert [c["passed"] for c in a["checks"]] == [c["passed"] for c in b["checks"]]
     # xdist's explicit gateways (the form remote machines take: --tx ssh=host//python=...) give the same numbers.
-    gateways = run(pytester, checkpoint, "--wm-report=gateways", "--tx", "2*popen", "--dist", "load")
-    assert gateways.ret in (0, 1)
+    gateways = run(pytester, checkpoint, "--wm-report=gateways", "--wm-cache=ct", "--tx", "2*popen", "--dist", "load")
+    assert gateways.ret == serial.ret
     c = json.loads((pytester.path / "gateways" / "report.json").read_text())
     assert json.dumps(numbers(c), sort_keys=True) == json.dumps(numbers(a), sort_keys=True)
-    # The paired design: each task's clean run is computed once per cache and reused by the other condition.
+    # The paired design: each task's clean run is computed once per cache and reused by the other condition;
+    # each (condition, task) once, also when two workers share a condition's tasks.
     assert a["clean_runs"] == {"computed": 2, "reused": 2, "rejected": 0}
-    assert b["clean_runs"]["computed"] + b["clean_runs"]["reused"] == 4 and b["clean_runs"]["computed"] == 0
+    assert a["degraded_runs"] == {"computed": 4, "reused": 0, "rejected": 0}
+    for r in (b, c):
+        assert r["clean_runs"]["computed"] == 2 and r["degraded_runs"]["computed"] == 4, (r["clean_runs"], r["degraded_runs"])
+    # A rerun on a finished cache (an interrupted run resumed, or a report rebuilt) computes nothing and agrees.
+    again = run(pytester, checkpoint, "--wm-report=again", "--wm-cache=c0", "-n", "2")
+    d = json.loads((pytester.path / "again" / "report.json").read_text())
+    assert again.ret == serial.ret and json.dumps(numbers(d), sort_keys=True) == json.dumps(numbers(a), sort_keys=True)
+    assert d["clean_runs"]["computed"] == 0 and d["degraded_runs"]["computed"] == 0
 
 
 def test_terminal_table_reports_and_threshold_file(pytester, checkpoint):
@@ -68,7 +77,7 @@ def test_terminal_table_reports_and_threshold_file(pytester, checkpoint):
     result.stdout.fnmatch_lines([
         "*representation_shift under delay_5: d_repr = *, needs d_repr < 1e-09; largest: scene-drawer-00*",
         "*wmrobust: stage-wise sensing robustness*", "condition*S1 D_repr*S2 D5/Dctx*same-top*dSR [[]95% CI[]]*",
-        "low_light *", "delay_5 *representation_shift*", "*clean runs computed 2, reused 2*",
+        "low_light *", "delay_5 *representation_shift*", "*clean runs computed 2, reused 2; degraded runs computed 4, reused 0*",
         "FAILED *sensing.py::test_representation_shift[[]delay_5[]]*",
     ])
     report = json.loads((pytester.path / "out" / "report.json").read_text())
