@@ -2,7 +2,9 @@
 
 The files are built here with the official structure: the module classes are
 pickled under the official names (``models.vit.ViTPredictor``,
-``models.proprio.ProprioceptiveEmbedding``, ...), with an optimizer beside them.
+``models.proprio.ProprioceptiveEmbedding``, ...), with an optimizer beside them,
+so that payloads can be planted in every container form. Files written by the
+upstream code itself are tested in ``test_upstream_dinowm.py``.
 """
 
 import os
@@ -52,7 +54,8 @@ def run_folder(tmp_path, official_names, extra=None):
             p.data.normal_(0, 0.05)
     folder = tmp_path / "run"
     (folder / "checkpoints").mkdir(parents=True)
-    (folder / "hydra.yaml").write_text("env:\n  name: scene\nframeskip: 5\nnum_hist: 3\nconcat_dim: 1\nheads: 2\n")
+    (folder / "hydra.yaml").write_text("env:\n  name: scene\nimg_size: 224\nframeskip: 5\nnum_hist: 3\nconcat_dim: 1\n"
+                                          "predictor:\n  heads: 2\n  dim_head: 16\n")
     blob = {"epoch": 100, "predictor": predictor, "action_encoder": action, "proprio_encoder": proprio, "decoder": None,
             "predictor_optimizer": torch.optim.AdamW(predictor.parameters()), **(extra or {})}
     torch.save(blob, folder / "checkpoints" / "model_latest.pth")
@@ -68,8 +71,8 @@ def test_an_official_run_folder_loads_into_a_world_model(tmp_path, official_name
         assert torch.equal(model.predictor.state_dict()[k], v), k
     frames = np.random.default_rng(0).integers(0, 256, (1, 3, 224, 224, 3), dtype=np.uint8)
     z = model.encode(frames, np.zeros((1, 3, 6)))
-    assert z.shape == (1, 3, 196 * SMALL.dim + 10)
-    assert model.rollout(z, torch.zeros(1, 2, 25), torch.randn(4, 5, 25)).shape == (4, 5, 196 * SMALL.dim + 10)
+    assert z.shape == (1, 3, 196 * (SMALL.dim + 10))  # each patch: its token and its proprio embedding
+    assert model.rollout(z, torch.zeros(1, 2, 25), torch.randn(4, 5, 25)).shape == (4, 5, 196 * (SMALL.dim + 10))
     assert model.provenance["epoch"] == 100 and "identity" in model.provenance["normalisation"]
 
 
@@ -82,6 +85,33 @@ def test_a_checkpoint_that_would_run_code_is_refused_by_name(tmp_path, official_
     with pytest.raises(CheckpointError, match=r"refused: global (posix|os)\.system is not allowed"):
         official.load_run_folder(folder, folder / "dinov2.pth", dinov2_cfg=SMALL)
     assert not (tmp_path / "pwned").exists()
+
+
+def test_scaler_and_device_records_load_inert(tmp_path, official_names):
+    folder, _ = run_folder(tmp_path, official_names, extra={"scaler": torch.amp.GradScaler("cpu"),
+                                                            "device": torch.device("cpu")})
+    model = official.load_run_folder(folder, folder / "dinov2.pth", dinov2_cfg=SMALL)
+    assert model.provenance["ignored"] == ["decoder", "device", "predictor_optimizer", "scaler"]
+
+
+def test_a_call_under_an_inert_prefix_runs_nothing(tmp_path, official_names, monkeypatch):
+    """A record class under ``accelerate.`` is called with a payload's arguments: it keeps them and does nothing."""
+    target = tmp_path / "planted"
+    for name in ("accelerate", "accelerate.commands", "accelerate.commands.launch"):
+        monkeypatch.setitem(sys.modules, name, types.ModuleType(name))
+    launch = sys.modules["accelerate.commands.launch"]
+    launch.launch_command = lambda path: open(path, "w").close()
+    launch.launch_command.__module__, launch.launch_command.__qualname__ = launch.__name__, "launch_command"
+
+    class Call:
+        def __reduce__(self):
+            return (launch.launch_command, (str(target),))
+
+    folder, _ = run_folder(tmp_path, official_names, extra={"predictor_optimizer": Call()})
+    official.load_run_folder(folder, folder / "dinov2.pth", dinov2_cfg=SMALL)
+    assert not target.exists()
+    pickle.loads(pickle.dumps(Call()))  # the payload is live: a plain unpickler runs it
+    assert target.exists()
 
 
 def test_missing_parts_are_named(tmp_path, official_names):

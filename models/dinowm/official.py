@@ -1,25 +1,28 @@
 """Official DINO-WM run folders (``hydra.yaml`` + ``checkpoints/model_latest.pth``), read without running their code.
 
-The official checkpoint pickles whole modules (``predictor``, ``action_encoder``,
-``proprio_encoder``, ``decoder``, optimizers). A restricted unpickler reads it:
-tensors are rebuilt by torch's own functions, every class under ``models.``,
-``torch.nn.`` or ``torch.optim.`` becomes an inert record of its pickled
-state (no constructor, no method of theirs runs), and any other global is
-refused by name. The records' parameters are copied into this module's
-re-implementation of the official layout (same attribute names): a ViT
-predictor whose attention has its own norm and a bias-free qkv of
-``heads x 64``, and 1x1 Conv1d action and proprioception embeddings. The
-DINOv2 encoder is not in the checkpoint (DINO-WM loads it from torch hub):
-pass a local ViT-S/14 state dict. Normalisation statistics come from the
-dataset in DINO-WM; an optional ``wmrobust-norms.json`` in the folder gives
-them here (identity otherwise, said in the provenance).
+DINO-WM's ``train.py`` pickles whole modules (``predictor``, ``action_encoder``,
+``proprio_encoder``, optionally ``decoder``) and its optimizers wrapped by
+accelerate. A restricted unpickler reads it: tensors are rebuilt by torch's own
+functions, every class under ``models.``, ``torch.nn.``, ``torch.optim.``,
+``torch.amp.`` or ``accelerate.`` (and ``torch.device``) becomes an inert record
+of its pickled state (nothing is imported, no constructor or method of theirs
+runs), and any other global is refused by name. The records' parameters are
+copied into this module's re-implementation of the official layout (same
+attribute names): a ViT predictor whose attention has its own norm and a
+bias-free qkv, and 1x1 Conv1d action and proprioception embeddings. The DINOv2
+encoder is not in the checkpoint (DINO-WM loads it from torch hub): pass a local
+hub state dict. Frames are preprocessed as DINO-WM's dataset and world model do
+(:func:`~pytest_wmrobust.models.pixels.dinowm_images`); rollouts keep each
+patch's own predicted proprioception, as ``VWorldModel.rollout`` does.
+Normalisation statistics come from the dataset in DINO-WM; ``wmrobust-norms.json``
+in the folder gives them here in DINO-WM's shape (identity otherwise, said in the
+provenance).
 """
 
 from __future__ import annotations
 
-import json
+import hashlib
 import pickle
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,11 +34,13 @@ from torch import nn
 from pytest_wmrobust.wm import CheckpointError, file_digest
 
 from ..actions import NormalisedActions
-from ..pixels import check_frames, to_images
+from ..pixels import check_frames, dinowm_images
 from ..rollout import slide
 from .dinov2 import DinoV2Config, load_dinov2
+from .run_files import RunConfig, read_hydra, read_norms
 
-STUB_PREFIXES = ("models.", "torch.nn.", "torch.optim.")
+STUB_PREFIXES = ("models.", "torch.nn.", "torch.optim.", "torch.amp.", "torch.cuda.amp.", "accelerate.")
+STUB_NAMES = {("torch", "device")}  # accelerate's state records hold devices; a record is all they need to be
 TORCH_GLOBALS = {("torch._utils", n) for n in ("_rebuild_tensor_v2", "_rebuild_parameter", "_rebuild_parameter_with_state")}
 PLAIN_GLOBALS = {("collections", "OrderedDict"), ("collections", "defaultdict"), ("builtins", "dict"), ("builtins", "set"),
                  ("builtins", "object"), ("copyreg", "_reconstructor")}  # containers only: none runs foreign code
@@ -48,6 +53,9 @@ class Pickled:
 
     def __new__(cls, *args: Any, **kwargs: Any) -> Pickled:
         return object.__new__(cls)
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.args = args  # a record called with arguments (an enum member, a torch.device) keeps them
 
     def __setstate__(self, state: Any) -> None:
         self.state = state
@@ -69,7 +77,7 @@ class _Unpickler(pickle.Unpickler):
             return super().find_class(module, name)
         if module == "torch" and (name.endswith("Storage") or name in ("float32", "float16", "bfloat16", "int64")):
             return getattr(torch, name)
-        if module.startswith(STUB_PREFIXES):
+        if module.startswith(STUB_PREFIXES) or (module, name) in STUB_NAMES:
             return _stub(f"{module}.{name}")
         raise pickle.UnpicklingError(f"global {module}.{name} is not allowed in a DINO-WM checkpoint")
 
@@ -164,7 +172,7 @@ class ProprioceptiveEmbedding(nn.Module):
 
 @dataclass(frozen=True)
 class OfficialShapes:
-    """Shapes read off the checkpoint's tensors and ``hydra.yaml``."""
+    """Shapes read off the checkpoint's tensors, the DINOv2 file and ``hydra.yaml``."""
 
     patches: int
     frames: int
@@ -179,10 +187,16 @@ class OfficialShapes:
     proprio_emb: int
     frameskip: int
     visual_dim: int
+    img_size: int  # DINO-WM's dataset transform size (hydra img_size)
+    encoder_size: int  # its encoder_transform size: (img_size // 16) x patch
 
 
 class OfficialDinoWM(NormalisedActions, nn.Module):
-    """An official DINO-WM checkpoint as a :class:`pytest_wmrobust.wm.WorldModel` (latent: patch tokens + proprio emb)."""
+    """An official DINO-WM checkpoint as a :class:`pytest_wmrobust.wm.WorldModel`.
+
+    Latent per frame: for each patch, its DINOv2 token and its own proprioception embedding (patches x (D + E)),
+    as ``VWorldModel`` carries them; encoding tiles the one embedding over the patches, prediction gives each its own.
+    """
 
     name = "dinowm"
     NORMS = ("action_mean", "action_std", "proprio_mean", "proprio_std")
@@ -205,41 +219,41 @@ class OfficialDinoWM(NormalisedActions, nn.Module):
     @torch.no_grad()
     def encode(self, frames: np.ndarray, proprio: np.ndarray | None) -> torch.Tensor:
         frames = check_frames(self.name, frames)
+        s, device = self.shapes, self.action_mean.device
+        b, t = frames.shape[:2]
         if proprio is None:
             raise ValueError("an official dinowm checkpoint needs proprioception with every frame")
-        b, t = frames.shape[:2]
-        side = int(round(self.shapes.patches ** 0.5)) * self.encoder.cfg.patch
-        visual = self.encoder(to_images(frames, side, self.action_mean.device)).reshape(b, t, -1)
-        p = torch.as_tensor(np.asarray(proprio, np.float32), device=self.action_mean.device).reshape(b, t, -1)
-        return torch.cat([visual, self.proprio_encoder((p - self.proprio_mean) / self.proprio_std)], -1)
+        p = np.asarray(proprio, np.float32)
+        if p.shape != (b, t, s.proprio_in):
+            raise ValueError(f"dinowm.encode: proprio of shape {p.shape}, expected ({b}, {t}, {s.proprio_in}) for "
+                             f"frames of shape {frames.shape}")
+        visual = self.encoder(dinowm_images(frames, s.img_size, s.encoder_size, device)).reshape(b, t, s.patches, -1)
+        emb = self.proprio_encoder((torch.from_numpy(p).to(device) - self.proprio_mean) / self.proprio_std)
+        return torch.cat([visual, emb[:, :, None].expand(-1, -1, s.patches, -1)], -1).reshape(b, t, -1)
 
     @torch.no_grad()
     def rollout(self, context: torch.Tensor, past_actions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         return slide(self._next, context, past_actions, actions)
 
-    def _split(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        s = self.shapes
-        n = s.patches * s.visual_dim
-        return z[..., :n].reshape(*z.shape[:-1], s.patches, s.visual_dim), z[..., n:]
-
     def _next(self, window: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         b, t, _ = window.shape
-        visual, proprio = self._split(window)
-        extra = torch.cat([proprio, self.action_encoder(actions)], -1)
-        x = torch.cat([visual, extra[:, :, None].expand(-1, -1, self.shapes.patches, -1)], -1)
-        out = self.predictor(x.reshape(b, t * self.shapes.patches, -1)).reshape(b, t, self.shapes.patches, -1)[:, -1]
-        d = self.shapes.visual_dim
-        # as DINO-WM separates it: visual part per patch, the proprio embedding from the first patch
-        return torch.cat([out[..., :d].flatten(1), out[:, 0, d : d + self.shapes.proprio_emb]], -1)
+        p = self.shapes.patches
+        z = window.reshape(b, t, p, -1)
+        act = self.action_encoder(actions)[:, :, None].expand(-1, -1, p, -1)
+        out = self.predictor(torch.cat([z, act], -1).reshape(b, t * p, -1)).reshape(b, t, p, -1)
+        # the last frame's prediction, action part dropped: each patch keeps its own visual and proprio prediction
+        return out[:, -1, :, : z.shape[-1]].flatten(1)
 
     @property
     def distance_doc(self) -> str:
         """What ``distance`` is, for reports: the planner's cost, which every stage measures in."""
-        return f"MSE over patch latents + alpha x proprioception-embedding MSE, alpha = {self.alpha:g} (the planner's cost)"
+        return (f"MSE over patch latents + alpha x MSE of patch 0's proprioception embedding, alpha = {self.alpha:g} "
+                "(DINO-WM's objective_fn_last; the planner's cost)")
 
     def distance(self, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-        (va, pa), (vb, pb) = self._split(a), self._split(b)
-        return (va - vb).pow(2).mean((-1, -2)) + self.alpha * (pa - pb).pow(2).mean(-1)
+        p, d = self.shapes.patches, self.shapes.visual_dim
+        sq = (a.reshape(*a.shape[:-1], p, -1) - b.reshape(*b.shape[:-1], p, -1)).pow(2)
+        return sq[..., :d].mean((-1, -2)) + self.alpha * sq[..., 0, d:].mean(-1)
 
 
 def _check_container(path: Path) -> None:
@@ -264,28 +278,56 @@ def _check_container(path: Path) -> None:
         raise CheckpointError(f"{path}: refused: a torch checkpoint holds one pickle, data.pkl; found {pickles}")
 
 
-def _hydra_int(text: str, key: str, default: int | None = None) -> int:
-    match = re.search(rf"^\s*{key}:\s*(\d+)\s*$", text, re.M)
-    if match is None:
-        if default is None:
-            raise CheckpointError(f"hydra.yaml has no top-level {key}")
-        return default
-    return int(match.group(1))
+def _shapes(ckpt: Path, cfg: RunConfig | None, states: dict[str, dict[str, torch.Tensor]], encoder: nn.Module
+            ) -> tuple[OfficialShapes | None, list[str]]:
+    """The layout the weights and ``hydra.yaml`` describe together, and each way they disagree."""
+    pred, act, prop = states["predictor"], states["action_encoder"], states["proprio_encoder"]
+    need = ("pos_embedding", "transformer.layers.0.0.to_qkv.weight", "transformer.layers.0.1.net.1.weight")
+    lacking = [k for k in need if k not in pred] + [f"{part}.patch_embed.weight" for part, st in
+                                                     (("action_encoder", act), ("proprio_encoder", prop))
+                                                     if "patch_embed.weight" not in st]
+    if lacking:
+        return None, [f"{ckpt.name} lacks {', '.join(lacking)}, which the official modules have"]
+    if cfg is None:
+        return None, []
+    pos, qkv = pred["pos_embedding"], pred["transformer.layers.0.0.to_qkv.weight"]
+    depth = len({k.split(".")[2] for k in pred if k.startswith("transformer.layers.")})
+    (act_emb, act_in), (prop_emb, prop_in) = act["patch_embed.weight"].shape[:2], prop["patch_embed.weight"].shape[:2]
+    side, visual = cfg.img_size // 16, encoder.cfg.dim
+    problems = []
+    if pos.shape[1] != cfg.num_hist * side * side:
+        problems.append(f"predictor.pos_embedding covers {pos.shape[1]} tokens, but num_hist {cfg.num_hist} x "
+                        f"(img_size {cfg.img_size} // 16)^2 patches = {cfg.num_hist * side * side}")
+    if pos.shape[2] != visual + act_emb + prop_emb:
+        problems.append(f"predictor width {pos.shape[2]} != DINOv2 width {visual} + action embedding {act_emb} + "
+                        f"proprio embedding {prop_emb} (is it the run's DINOv2?)")
+    if qkv.shape[0] % (3 * cfg.heads) or (cfg.dim_head or 64) != qkv.shape[0] // (3 * cfg.heads):
+        problems.append(f"to_qkv has {qkv.shape[0]} rows, not 3 x predictor.heads {cfg.heads} x dim_head "
+                        f"{cfg.dim_head or 64}{'' if cfg.dim_head else ' (the ViTPredictor default)'}")
+    for field, found, wanted in (("predictor.depth", depth, cfg.depth), ("action_emb_dim", act_emb, cfg.action_emb),
+                                 ("proprio_emb_dim", prop_emb, cfg.proprio_emb)):
+        if wanted is not None and found != wanted:
+            problems.append(f"hydra.yaml {field} {wanted}, the weights have {found}")
+    if act_in % cfg.frameskip:
+        problems.append(f"action embedding input {act_in} is not a multiple of frameskip {cfg.frameskip}")
+    if problems:
+        return None, problems
+    return OfficialShapes(
+        patches=side * side, frames=cfg.num_hist, dim=pos.shape[2], depth=depth, heads=cfg.heads,
+        dim_head=qkv.shape[0] // 3 // cfg.heads, mlp=pred["transformer.layers.0.1.net.1.weight"].shape[0],
+        action_in=act_in, action_emb=act_emb, proprio_in=prop_in, proprio_emb=prop_emb, frameskip=cfg.frameskip,
+        visual_dim=visual, img_size=cfg.img_size, encoder_size=side * encoder.cfg.patch), []
 
 
-def load_run_folder(folder: Path, dinov2: Path, device: str = "cpu", dinov2_cfg: DinoV2Config = DinoV2Config()
+def load_run_folder(folder: Path, dinov2: Path, device: str = "cpu", dinov2_cfg: DinoV2Config | None = None
                     ) -> OfficialDinoWM:
-    """An official DINO-WM run folder with a local DINOv2 state dict (ViT-S/14 by default) for its encoder."""
+    """An official DINO-WM run folder with a local DINOv2 hub state dict for its encoder (shapes read off the file
+    unless ``dinov2_cfg`` gives them); ``CheckpointError`` listing everything that does not fit."""
     hydra, ckpt = folder / "hydra.yaml", folder / "checkpoints" / "model_latest.pth"
     for p in (hydra, ckpt):
         if not p.is_file():
             raise CheckpointError(f"{folder}: an official DINO-WM run folder needs {p.relative_to(folder)}, which is missing")
-    try:
-        text = hydra.read_text(encoding="utf-8")
-    except UnicodeDecodeError as err:
-        raise CheckpointError(f"{hydra}: not UTF-8 text ({err.reason} at byte {err.start}); hydra writes UTF-8 YAML") from None
-    if _hydra_int(text, "concat_dim", 1) != 1:
-        raise CheckpointError(f"{hydra}: concat_dim 0 (action and proprio as extra tokens) is not supported; 1 is")
+    cfg, problems = read_hydra(hydra)
     _check_container(ckpt)
     try:
         blob = torch.load(ckpt, map_location=device, pickle_module=RestrictedPickle, weights_only=False)
@@ -293,35 +335,31 @@ def load_run_folder(folder: Path, dinov2: Path, device: str = "cpu", dinov2_cfg:
         raise CheckpointError(f"{ckpt}: refused: {err}") from None
     except Exception as err:  # a damaged zip or pickle raises many types
         raise CheckpointError(f"{ckpt}: not a readable DINO-WM checkpoint ({type(err).__name__}: {err})") from None
-    missing = [k for k in ("predictor", "action_encoder", "proprio_encoder") if not isinstance(blob.get(k), Pickled)]
+    parts = ("predictor", "action_encoder", "proprio_encoder")
+    missing = [k for k in parts if not isinstance(blob, dict) or not isinstance(blob.get(k), Pickled)]
     if missing:
-        raise CheckpointError(f"{ckpt}: no pickled {', '.join(missing)} module(s); keys found: {sorted(blob)}")
-    states = {k: state_dict_of(blob[k]) for k in ("predictor", "action_encoder", "proprio_encoder")}
-    pred, act, prop = states["predictor"], states["action_encoder"], states["proprio_encoder"]
-    try:
-        pos = pred["pos_embedding"]
-        depth = len({k.split(".")[2] for k in pred if k.startswith("transformer.layers.")})
-        qkv = pred["transformer.layers.0.0.to_qkv.weight"]
-        encoder = load_dinov2(dinov2, dinov2_cfg, device)
-        frames = _hydra_int(text, "num_hist")
-        shapes = OfficialShapes(
-            patches=pos.shape[1] // frames, frames=frames, dim=pos.shape[2], depth=depth,
-            heads=_hydra_int(text, "heads", 16), dim_head=qkv.shape[0] // 3 // _hydra_int(text, "heads", 16),
-            mlp=pred["transformer.layers.0.1.net.1.weight"].shape[0], action_in=act["patch_embed.weight"].shape[1],
-            action_emb=act["patch_embed.weight"].shape[0], proprio_in=prop["patch_embed.weight"].shape[1],
-            proprio_emb=prop["patch_embed.weight"].shape[0], frameskip=_hydra_int(text, "frameskip"),
-            visual_dim=encoder.cfg.dim)
-    except KeyError as err:
-        raise CheckpointError(f"{ckpt}: the predictor lacks {err}, which the official ViTPredictor has") from None
+        found = sorted(blob) if isinstance(blob, dict) else type(blob).__name__
+        raise CheckpointError(f"{ckpt}: no pickled {', '.join(missing)} module(s); found: {found}")
+    states = {k: state_dict_of(blob[k]) for k in parts}
+    encoder = load_dinov2(dinov2, dinov2_cfg, device)
+    shapes, more = _shapes(ckpt, cfg, states, encoder)
+    if problems + more:
+        raise CheckpointError(f"{folder}: does not fit an official DINO-WM run (ViT predictor, concat_dim 1, DINOv2 "
+                              f"patch tokens): {'; '.join(problems + more)}")
     norms_file = folder / "wmrobust-norms.json"
-    norms = {k: np.asarray(v, np.float32) for k, v in json.loads(norms_file.read_text()).items()} if norms_file.is_file() else {}
+    norms = read_norms(norms_file, shapes.frameskip, shapes.action_in, shapes.proprio_in) if norms_file.is_file() else {}
     model = OfficialDinoWM(shapes, encoder, norms).to(device)
     from ..checkpoint import check_state_dict
 
-    for part, state in (("predictor", pred), ("action_encoder", act), ("proprio_encoder", prop)):
-        check_state_dict(ckpt, getattr(model, part), state)
-        getattr(model, part).load_state_dict(state)
+    for part in parts:
+        check_state_dict(ckpt, getattr(model, part), states[part])
+        getattr(model, part).load_state_dict(states[part])
+    files = [ckpt, dinov2] + ([norms_file] if norms else [])
     model.provenance = {"source": str(folder), "format": "official DINO-WM run folder", "epoch": blob.get("epoch"),
-                        "normalisation": "wmrobust-norms.json" if norms else "identity (no wmrobust-norms.json)"}
-    model.digest = file_digest(ckpt)
+                        "dinov2": str(dinov2), "normalisation": "wmrobust-norms.json" if norms else
+                        "identity (no wmrobust-norms.json)",
+                        "preprocessing": f"DINO-WM's: /255, Resize({shapes.img_size}) + CenterCrop, Normalize(0.5, 0.5), "
+                                         f"Resize({shapes.encoder_size}), bilinear with antialias",
+                        "ignored": sorted(str(k) for k in blob if k not in (*parts, "epoch"))}
+    model.digest = hashlib.sha256(" ".join(file_digest(f) for f in files).encode()).hexdigest()
     return model.eval()

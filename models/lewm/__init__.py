@@ -2,7 +2,8 @@
 
 ``load(env=...)`` gives the shipped CPU-size model for that environment
 (``models/lewm/<env>.pt``, trained here; provenance in ``<env>.md`` beside it).
-``--wm-checkpoint`` also takes a stable-worldmodel folder (``weights.pt`` + ``config.json``).
+``--wm-checkpoint`` also takes a stable-worldmodel LeWM folder (``config.json`` + ``weights.pt`` or
+``weights_epoch_N.pt``, or one such file), loaded as upstream's architecture (``upstream.py``).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ def shipped_checkpoint(env: str) -> Path:
 
 
 def load(env: str, checkpoint: Path | None = None, device: str = "cpu"):  # noqa: ANN201 - LeWM, imported lazily
-    """The LeWM for ``env``: shipped weights, a checkpoint file of ours, or a stable-worldmodel folder."""
+    """The LeWM for ``env``: shipped weights, a checkpoint file of ours, or a stable-worldmodel folder or file."""
     from ..checkpoint import shipped
     from .checkpoint import load_checkpoint
 

@@ -1,12 +1,11 @@
-"""LeWM checkpoints: this project's format, or a stable-worldmodel folder (``weights.pt`` + ``config.json``).
+"""LeWM checkpoints: this project's file format, a folder in this project's layout, or a stable-worldmodel folder.
 
-A stable-worldmodel folder holds ``config.json`` (the model's shapes) and
-``weights.pt`` (a plain state dict). It loads when its config names only
-fields of :class:`LeWMConfig` and its tensors have the names and shapes of
-this project's modules (a leading ``model.`` or ``module.`` is stripped);
-otherwise the error lists the unknown fields, missing, unexpected and
-mis-shaped weights. Action normalisation is read from ``action_mean`` /
-``action_std`` in the state dict when present (identity otherwise).
+A folder (or a ``.pt`` file in one) whose ``config.json`` is a hydra node with a ``_target_`` is what
+stable-worldmodel writes: it loads as the upstream architecture (``upstream_folder``). A folder whose
+``config.json`` holds fields of :class:`LeWMConfig` and whose ``weights.pt`` has this project's module names is
+the CPU-size architecture (a leading ``model.`` or ``module.`` is stripped); otherwise the error lists the
+unknown fields, missing, unexpected and mis-shaped weights. Its action normalisation is read from
+``action_mean`` / ``action_std`` in the state dict when present (identity otherwise).
 """
 
 from __future__ import annotations
@@ -17,7 +16,6 @@ from pathlib import Path
 
 import torch
 
-
 from pytest_wmrobust.wm import CheckpointError, file_digest
 
 from ..checkpoint import check_state_dict, read_blob
@@ -25,6 +23,8 @@ from ..checkpoint import load_checkpoint as _load
 from ..checkpoint import save_checkpoint as _save
 from .architecture import LeWMConfig
 from .model import LeWM
+from .upstream import UpstreamLeWM
+from .upstream_folder import is_stable_worldmodel, load_stable_worldmodel
 
 FORMAT = "pytest-wmrobust/lewm"
 PREFIXES = ("model.", "module.")
@@ -35,15 +35,17 @@ def save_checkpoint(model: LeWM, path: Path, provenance: dict) -> Path:
     return _save(model, path, provenance, FORMAT, dtype=torch.float16)
 
 
-def load_checkpoint(path: Path, device: str = "cpu") -> LeWM:
-    """The LeWM at ``path`` (file of ours or stable-worldmodel folder); ``CheckpointError`` naming what does not fit."""
+def load_checkpoint(path: Path, device: str = "cpu") -> LeWM | UpstreamLeWM:
+    """The LeWM at ``path`` (file of ours, folder, or stable-worldmodel folder); ``CheckpointError`` naming what does not fit."""
+    if is_stable_worldmodel(path):
+        return load_stable_worldmodel(path, device)
     if path.is_dir():
         return load_folder(path, device)
     return _load(path, FORMAT, LeWMConfig, LeWM, device)
 
 
 def load_folder(folder: Path, device: str = "cpu") -> LeWM:
-    """A stable-worldmodel LeWM folder: ``config.json`` + ``weights.pt``."""
+    """A folder in this project's layout: ``config.json`` (:class:`LeWMConfig` fields) + ``weights.pt``."""
     config_path, weights_path = folder / "config.json", folder / "weights.pt"
     for p in (config_path, weights_path):
         if not p.is_file():
