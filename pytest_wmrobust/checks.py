@@ -3,7 +3,10 @@
 The sensing and cube suites, fuzzing, breaking points, recovery and the report
 all judge a stage through :class:`StageCheck`, so a value means the same
 verdict everywhere: NaN (a stage that could not be measured, e.g. a residual
-when the context did not shift) fails in every suite.
+when the context did not shift) fails in every suite. A check whose outcome the
+sample size alone fixes (Stage 4 on too few tasks) is *undecidable*: it says
+why and how many tasks would decide it, and is reported apart, neither passed
+nor failed.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ class StageCheck:
     value: float
     threshold: float
     direction: str  # "below", "at_least" or "above"
+    undecidable: str = ""  # why no result at this sample size could pass (empty: the check decides)
 
     def __post_init__(self) -> None:
         if self.direction not in DIRECTIONS:
@@ -45,9 +49,23 @@ class StageCheck:
         """``metric < threshold`` as the check requires it."""
         return f"{self.metric} {DIRECTIONS[self.direction][0]} {self.threshold:g}"
 
+    @property
+    def outcome(self) -> str:
+        """``passed``, ``failed`` or ``undecidable``."""
+        return "undecidable" if self.undecidable else "passed" if self.passed else "failed"
+
+    def message(self, where: str) -> str:
+        """The verdict line: check, where, metric = value, and what it needs."""
+        return f"{self.check} under {where}: {self.metric} = {self.value:.4g}, needs {self.rule}"
+
     def to_dict(self) -> dict:
         return {"check": self.check, "metric": self.metric, "value": self.value, "threshold": self.threshold,
-                "direction": self.direction, "passed": self.passed}
+                "direction": self.direction, "passed": self.passed, "outcome": self.outcome,
+                "undecidable": self.undecidable}
+
+
+class StageFailure(AssertionError):
+    """A stage check that failed: its message is the whole verdict (the plugin shows it without a traceback)."""
 
 
 def representation(value: float, repr_max: float) -> StageCheck:
@@ -62,8 +80,37 @@ def planning(value: float, same_top_min: float) -> StageCheck:
     return StageCheck("planner_preference", "same_top_fraction", value, same_top_min, "at_least")
 
 
-def outcome(value: float, dsr_lower_min: float) -> StageCheck:
-    return StageCheck("task_outcome", "dSR_ci_low", value, dsr_lower_min, "above")
+def outcome(value: float, dsr_lower_min: float, n: int) -> StageCheck:
+    """Stage 4 on ``n`` paired tasks: undecidable when even no flips at all leaves the interval's lower end too low."""
+    return StageCheck("task_outcome", "dSR_ci_low", value, dsr_lower_min, "above", _outcome_undecidable(n, dsr_lower_min))
+
+
+MAX_TASKS = 100_000  # the search bound for "how many tasks would decide it"
+
+
+def tasks_to_decide(dsr_lower_min: float) -> int | None:
+    """The fewest paired tasks whose no-flip interval lies above ``dsr_lower_min`` (None: no count does)."""
+    from .stats import tango_ci
+
+    if dsr_lower_min >= 0 or tango_ci(0, 0, MAX_TASKS)[0] <= dsr_lower_min:
+        return None  # with no flips the lower end is below 0 at every n
+    lo, hi = 1, MAX_TASKS  # the no-flip lower end rises with n: bisect for the first n above the threshold
+    while lo < hi:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if tango_ci(0, 0, mid)[0] > dsr_lower_min else (mid + 1, hi)
+    return lo
+
+
+def _outcome_undecidable(n: int, dsr_lower_min: float) -> str:
+    from .stats import tango_ci
+
+    best = tango_ci(0, 0, n)[0] if n > 0 else float("-inf")
+    if best > dsr_lower_min:
+        return ""
+    need = tasks_to_decide(dsr_lower_min)
+    more = f"at least {need} tasks decide it" if need else "no task count decides it (the lower end is below 0 at any n)"
+    return (f"with {n} tasks even no flips gives a 95% lower end of {best:+.2f}, not above {dsr_lower_min:g}: "
+            f"no outcome could pass; {more}")
 
 
 def recovery(value: float, recovery_min: float) -> StageCheck:

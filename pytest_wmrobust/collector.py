@@ -39,6 +39,11 @@ class Collector:
         report = yield
         if call.when != "call":
             return report
+        if call.excinfo is not None and self.config.option.tbstyle == "auto":
+            from .checks import StageFailure
+
+            if call.excinfo.errisinstance(StageFailure):  # the verdict is the whole story (--tb=long shows more)
+                report.longrepr = str(call.excinfo.value)
         payload: dict = {}
         check = item.stash.get(RUN.checks, None)
         if check is not None:

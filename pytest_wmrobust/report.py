@@ -86,12 +86,28 @@ def _frontier_order(found: list[dict]) -> list[dict]:
     return sorted(found, key=lambda f: (CONDITIONS.index(f["condition"]), stages.index(f["stage"])))
 
 
+def outcome_of(check: dict) -> str:
+    """A check record's ``passed`` / ``failed`` / ``undecidable`` (reports before undecidable checks: from ``passed``)."""
+    return check.get("outcome") or ("passed" if check["passed"] else "failed")
+
+
 def _failed(report: dict) -> dict[str, list[str]]:
+    """Per condition key, its failed checks, then its undecidable ones marked ``(undecidable)``."""
     failed: dict[str, list[str]] = {}
-    for check in report["checks"]:
-        if not check["passed"]:
-            failed.setdefault(check.get("key", check["condition"]), []).append(check["check"])
+    for check in sorted(report["checks"], key=lambda c: outcome_of(c) == "undecidable"):
+        outcome = outcome_of(check)
+        if outcome != "passed":
+            name = check["check"] + (" (undecidable)" if outcome == "undecidable" else "")
+            failed.setdefault(check.get("key", check["condition"]), []).append(name)
     return failed
+
+
+def check_counts(report: dict) -> str:
+    """``12 passed, 3 failed, 10 undecidable (...)``: the checks' verdicts, the undecidable ones' remedy once."""
+    outcomes = [outcome_of(c) for c in report["checks"]]
+    text = ", ".join(f"{outcomes.count(o)} {o}" for o in ("passed", "failed", "undecidable") if o in outcomes)
+    reasons = sorted({c["undecidable"].split("; ")[-1] for c in report["checks"] if outcome_of(c) == "undecidable"})
+    return f"checks: {text}" + (f" (undecidable: {'; '.join(reasons)})" if reasons else "")
 
 
 def rows(report: dict) -> list[list[str]]:
@@ -110,7 +126,7 @@ def rows(report: dict) -> list[list[str]]:
 
 
 HEADER = ["condition", "S1 D_repr", "S2 D5/Dctx", "S3 med.rank", "worst", "same-top", "S4 SR", "dSR [95% CI]",
-          "down/up", "exposed (latest); subset SR", "failed checks"]
+          "down/up", "exposed (latest); subset SR", "failed checks"]  # undecidable ones marked
 
 
 def _exposure_cell(e: dict) -> str:
@@ -137,6 +153,8 @@ def terminal_table(report: dict) -> str:
                     + degraded.get("rejected", 0)) else ""))
     if report.get("measures", {}).get("distance"):
         lines.append(f"latent distance d: {report['measures']['distance']}; Stage 2 = mean of per-task D5/Dcontext")
+    if report["checks"]:
+        lines.append(check_counts(report))
     if report.get("simulator_drift"):
         lines.append(f"SIMULATOR DRIFT (--wm-allow-drift): {report['simulator_drift']['summary']}; "
                      "this report is not comparable by the release gate")
@@ -307,8 +325,12 @@ def markdown(report: dict) -> str:
     if report["checks"]:
         lines += ["## Checks", "", "| test | metric | value | threshold | result |", "|---|---|---|---|---|"]
         lines += [f"| `{c['test'].split('::')[-1]}` | {c['metric']} | {c['value']:.4g} | {c['threshold']:g} | "
-                  f"{'pass' if c['passed'] else '**FAIL**'} |" for c in report["checks"]]
+                  f"{MARKDOWN_OUTCOME[outcome_of(c)]} |" for c in report["checks"]]
+        lines += ["", check_counts(report) + "."]
     return "\n".join(lines) + "\n"
+
+
+MARKDOWN_OUTCOME = {"passed": "pass", "failed": "**FAIL**", "undecidable": "undecidable"}
 
 
 def frontier_figures(report: dict) -> dict[str, bytes]:

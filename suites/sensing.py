@@ -7,7 +7,6 @@ the user's ``[tool.wmrobust]`` table or the shipped defaults, through one
 """
 
 from pytest_wmrobust import checks
-from pytest_wmrobust.stats import tango_ci
 
 
 def test_representation_shift(condition, wm):
@@ -31,9 +30,7 @@ def test_planner_preference(condition, wm):
 
 def test_task_outcome(condition, wm):
     out = wm.result(condition).stage4
-    check = checks.outcome(out["ci_low"], wm.threshold("dsr_lower_min", condition))
-    best = tango_ci(0, 0, out["n"])[0]  # the lower bound with no flips at all: the most n tasks can show
-    note = f" (with {out['n']} tasks even no flips gives {best:+.2f}: run more tasks)" if best <= check.threshold else ""
+    check = checks.outcome(out["ci_low"], wm.threshold("dsr_lower_min", condition), out["n"])
     wm.verdict(check, condition, f"dSR = {out['dsr']:+.2f} [{out['ci_low']:+.2f}, {out['ci_high']:+.2f}]; SR "
                f"{out['sr_clean']:.0%} -> {out['sr_degraded']:.0%}, {out['down_flips']} down-flips, "
-               f"{out['up_flips']} up-flips{note}")
+               f"{out['up_flips']} up-flips")

@@ -124,3 +124,23 @@ def test_gate_refuses_bad_baselines_and_rules(pytester, checkpoint, args, messag
     result = run(pytester, checkpoint, *args)
     assert result.ret == pytest.ExitCode.USAGE_ERROR
     result.stderr.fnmatch_lines([message])
+
+
+def test_failures_read_as_verdicts_and_undecidable_checks_are_skipped_with_their_reason(pytester, checkpoint):
+    """2 tasks cannot decide Stage 4 at dsr_lower_min -0.25 (no outcome could pass): a skip saying so, not a red test;
+    a failed stage shows its verdict line, not the test's source or the plugin's internals."""
+    pytester.makefile(".toml", pyproject="[tool.wmrobust]\nrepr_max = 1e-9\n")
+    result = run(pytester, checkpoint, "--wm-report=out", "--wm-conditions=low_light", "-rs")
+    result.assert_outcomes(failed=1, skipped=1, passed=result.parseoutcomes().get("passed", 0))
+    out = result.stdout.str()
+    assert "WmFixture(" not in out and "def test_representation_shift" not in out
+    result.stdout.fnmatch_lines([
+        "*representation_shift under low_light: d_repr = *, needs d_repr < 1e-09; largest: scene-drawer-00*",
+        "checks: * passed, 1 failed, 1 undecidable (undecidable: at least 12 tasks decide it)",
+        "SKIPPED *undecidable: task_outcome under low_light*",
+    ])
+    report = json.loads((pytester.path / "out" / "report.json").read_text())
+    outcome = next(c for c in report["checks"] if c["check"] == "task_outcome")
+    assert outcome["outcome"] == "undecidable" and "at least 12 tasks" in outcome["undecidable"]
+    long = run(pytester, checkpoint, "--wm-conditions=low_light", "--tb=long", "-k", "representation")
+    assert "def test_representation_shift" in long.stdout.str()  # whoever wants the traceback still gets it

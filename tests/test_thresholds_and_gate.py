@@ -2,7 +2,7 @@
 
 import pytest
 
-from pytest_wmrobust import gate, thresholds
+from pytest_wmrobust import checks, gate, thresholds
 
 
 def test_most_specific_threshold_wins(tmp_path):
@@ -110,11 +110,25 @@ def test_non_finite_limits_are_refused(text):
 
 
 def test_nan_fails_every_stage_check():
-    from pytest_wmrobust import checks
 
     nan = float("nan")
     judged = checks.internal({"d_repr": nan, "residual": nan, "same_top_fraction": nan}, lambda key: 0.5)
     assert not any(c.passed for c in judged.values())
-    assert not checks.outcome(nan, -0.25).passed and not checks.recovery(nan, 0.5).passed
+    assert not checks.outcome(nan, -0.25, 50).passed and not checks.recovery(nan, 0.5).passed
     assert checks.prediction(0.2, 0.5).passed and not checks.prediction(0.5, 0.5).passed
     assert checks.planning(0.5, 0.5).passed and checks.planning(0.5, 0.5).rule == "same_top_fraction >= 0.5"
+
+
+def test_a_stage4_check_that_no_outcome_could_pass_is_undecidable_and_says_how_many_tasks_decide_it():
+    from pytest_wmrobust.stats import tango_ci
+
+    few = checks.outcome(tango_ci(0, 0, 5)[0], -0.25, 5)  # no flips at all: the lower end is still about -0.43
+    assert few.outcome == "undecidable" and not few.passed
+    need = checks.tasks_to_decide(-0.25)
+    assert tango_ci(0, 0, need)[0] > -0.25 >= tango_ci(0, 0, need - 1)[0]  # the fewest tasks that can pass
+    assert f"at least {need} tasks decide it" in few.undecidable and "with 5 tasks" in few.undecidable
+    enough = checks.outcome(tango_ci(0, 0, 50)[0], -0.25, 50)
+    assert enough.outcome == "passed" and not enough.undecidable
+    assert checks.outcome(-0.5, -0.25, 50).outcome == "failed"  # decidable, and failed
+    never = checks.outcome(tango_ci(0, 0, 50)[0], 0.0, 50)  # with no flips the lower end is below 0 for every n
+    assert never.outcome == "undecidable" and "no task count decides it" in never.undecidable
