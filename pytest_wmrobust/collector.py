@@ -23,6 +23,7 @@ class Collector:
         self.state: RunState = config.stash[RUN.state]
         self.results: dict[str, dict] = {}
         self.checks: list[dict] = []
+        self.frames: dict[str, dict] = {}  # condition key -> its worst task's first-call window (task, why, png)
         self.findings: dict[str, list[dict]] = {}  # fuzz failures, directional reversals, breaking points
         self.runs: dict[str, dict] = {}  # per model: digest, planner, d_step, ...
         self.runs = {kind: {"computed": 0, "reused": 0, "rejected": 0} for kind in RUN_KINDS}
@@ -53,6 +54,7 @@ class Collector:
             if check["key"] not in self._sent and memo in session.results:
                 self._sent.add(check["key"])
                 payload["result"] = session.results[memo].to_dict()
+                payload["frames"] = session.results[memo].frames
             payload["run"] = session.run_fields() | {"d_step": session.d_step}
         findings = item.stash.get(RUN.findings, None)
         if findings:
@@ -70,6 +72,8 @@ class Collector:
             self.checks.append(payload["check"])
         if "result" in payload:
             self.results[payload["check"]["key"]] = payload["result"]
+        if payload.get("frames"):
+            self.frames[payload["check"]["key"]] = payload["frames"]
         for section, finding in payload.get("findings", []):
             self.findings.setdefault(section, []).append(finding)
         if "run" in payload:
@@ -111,7 +115,8 @@ class Collector:
         if self.state.settings.report is not None and self.has_results:
             from .report import build_report, write_reports
 
-            self.report_folder = write_reports(build_report(self), self.state.settings.report)
+            images = {key: f["png"] for key, f in self.frames.items()}
+            self.report_folder = write_reports(build_report(self), self.state.settings.report, images)
 
     @pytest.hookimpl(optionalhook=True)
     def pytest_testnodedown(self, node, error) -> None:  # noqa: ANN001 - xdist's WorkerController

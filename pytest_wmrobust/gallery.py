@@ -17,7 +17,7 @@ import numpy as np
 
 from . import degradations
 from .atomic import write_bytes_atomic
-from .sensing import SensingStream
+from .sensing import SensingStream, Window
 
 
 def _label(image: np.ndarray, text: str) -> np.ndarray:
@@ -56,6 +56,19 @@ def gallery(env_name: str, task_index: int, seed: int = 0) -> np.ndarray:
     full = max(rows[0].shape[1], pairs[0].shape[1])
     widen = lambda r: np.concatenate([r, np.full((r.shape[0], full - r.shape[1], 3), 255, np.uint8)], 1)  # noqa: E731
     return np.concatenate([widen(r) for r in rows[:2] + pairs], 0)
+
+
+def window_pair(clean: Window, seen: Window, title: str, size: int = 112) -> bytes:
+    """PNG of one first-call history window: clean sensing above, what the model saw below (``*``: corrupted entry)."""
+
+    def strip(window: Window, label: str) -> np.ndarray:
+        small = [cv2.resize(f, (size, size), interpolation=cv2.INTER_AREA) for f in window.frames]
+        tiles = [_label(f, f"t={i}" + ("*" if bad else "")) for f, i, bad in zip(small, window.indices, window.corrupted)]
+        return _label(np.concatenate(tiles, 1), label)
+
+    picture = _label(np.concatenate([strip(clean, "clean sensing"), strip(seen, "what the model saw")], 0), title)
+    ok, png = cv2.imencode(".png", picture[:, :, ::-1])
+    return png.tobytes()
 
 
 def main(argv: list[str] | None = None) -> None:

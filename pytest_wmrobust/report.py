@@ -67,6 +67,8 @@ def build_report(collector) -> dict:  # noqa: ANN001 - collector.Collector
         "clean_runs": dict(collector.runs["clean"]), "degraded_runs": dict(collector.runs["degraded"]),
         "conditions": {k: results[k] for k in ordered},
         "checks": sorted(collector.checks, key=lambda c: c["test"]),
+        "frames": {key: {"task": f["task"], "why": f["why"], "file": frames_file(key)}
+                   for key, f in sorted(collector.frames.items())},
         "fuzz": sorted(collector.findings.get("fuzz", []), key=lambda f: f["test"]),
         "directional": sorted(collector.findings.get("directional", []), key=lambda f: f["test"]),
         "frontier": _frontier_order(collector.findings.get("frontier", [])),
@@ -346,37 +348,89 @@ def frontier_figures(report: dict) -> dict[str, bytes]:
     return {name: figure(found) for name, found in by_condition.items()}
 
 
+FIGURE_CAPTION = ("One panel per stage, one bar per condition (blue: visual, orange: temporal); the black segment at "
+                  "each bar is that check's threshold. Stage 4 shows dSR (degraded minus clean success rate) with its "
+                  "Tango 95% interval, whose lower end is what the check tests, and, as a diamond, dSR on the "
+                  "planner-exposed subset of a temporal condition. Red outline: failed check; grey hatch: undecidable "
+                  "at this task count.")
+FIGURE_STAGES = (  # panel title, (section, key) of the value, threshold key, check name
+    ("Stage 1: D_repr (lower is better)", ("internal", "d_repr"), "repr_max", "representation_shift"),
+    ("Stage 2: D5 / Dcontext (lower is better)", ("internal", "residual"), "residual_max", "prediction_residual"),
+    ("Stage 3: same-top fraction (higher is better)", ("internal", "same_top_fraction"), "same_top_min",
+     "planner_preference"),
+    ("Stage 4: dSR, Tango 95% interval", ("outcome", "dsr"), "dsr_lower_min", "task_outcome"),
+)
+
+
 def figure_png(report: dict) -> bytes:
-    """The stage-wise figure (one panel per stage, conditions side by side), as PNG bytes."""
+    """The stage-wise figure: one panel per stage, a bar per condition, each check's threshold drawn at its bar.
+
+    Stage 4 shows dSR with its Tango 95% interval (the check is on the interval's lower end) and, for temporal
+    conditions, dSR on the planner-exposed subset. Failed checks are outlined red, undecidable ones hatched grey.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    names = list(report["conditions"])
-    res = [report["conditions"][n]["stages"] for n in names]
-    panels = [
-        ("Stage 1: D_repr", [r["internal"]["d_repr"] for r in res], 0.0),
-        ("Stage 2: D5 / Dcontext", [r["internal"]["residual"] for r in res], 0.0),
-        ("Stage 3: same-top fraction", [r["internal"]["same_top_fraction"] for r in res], 1.0),
-        ("Stage 4: success rate", [r["outcome"]["sr_degraded"] for r in res], res[0]["outcome"]["sr_clean"] if res else 0),
-    ]
-    colours = ["#3b75af" if n in CONDITIONS[:5] else "#d1803a" for n in names]
-    fig, axes = plt.subplots(1, 4, figsize=(17, 4.2), constrained_layout=True)
-    for ax, (title, values, clean) in zip(axes, panels):
-        ax.bar(range(len(names)), values, color=colours)
-        ax.axhline(clean, color="k", ls="--", lw=1, label="clean")
-        ax.set_title(title)
-        ax.set_xticks(range(len(names)), names, rotation=60, ha="right", fontsize=8)
-        ax.legend(fontsize=8)
-    fig.suptitle(f"{report['model']['spec']} on {report['env']} (blue: visual, orange: temporal)")
+    keys = list(report["conditions"])
+    res = [report["conditions"][k] for k in keys]
+    names = [r["condition"]["name"] if isinstance(r.get("condition"), dict) else k for k, r in zip(keys, res)]
+    labels = keys if len({r.get("model") for r in res}) > 1 else names
+    limits = report.get("thresholds", {}).get("values", {})
+    verdicts = {(c.get("key", c["condition"]), c["check"]): outcome_of(c) for c in report["checks"]}
+    colours = ["#3b75af" if (r["condition"].get("family") if isinstance(r.get("condition"), dict) else None) == "visual"
+               or n in CONDITIONS[:5] else "#d1803a" for n, r in zip(names, res)]
+    x = list(range(len(keys)))
+    fig, axes = plt.subplots(1, 4, figsize=(18, 4.6), constrained_layout=True)
+    for ax, (title, (section, key), limit_key, check) in zip(axes, FIGURE_STAGES):
+        values = [float("nan") if r["stages"][section].get(key) is None else r["stages"][section][key] for r in res]
+        bars = ax.bar(x, values, color=colours, width=0.7)
+        for i, (bar, k) in enumerate(zip(bars, keys)):
+            outcome = verdicts.get((k, check))
+            if outcome == "failed":
+                bar.set_edgecolor("red")
+                bar.set_linewidth(2)
+            elif outcome == "undecidable":
+                bar.set_hatch("//")
+                bar.set_edgecolor("grey")
+            limit = limits.get(k, {}).get(limit_key)
+            if limit is not None:
+                ax.hlines(limit, i - 0.45, i + 0.45, color="k", lw=1.6, label="threshold" if i == 0 else None)
+        if section == "outcome":
+            low = [r["stages"]["outcome"]["ci_low"] for r in res]
+            high = [r["stages"]["outcome"]["ci_high"] for r in res]
+            ax.errorbar(x, values, yerr=[[v - lo for v, lo in zip(values, low)], [hi - v for v, hi in zip(values, high)]],
+                        fmt="none", ecolor="k", capsize=3, lw=1, label="95% interval")
+            exposed = [_exposed_dsr(r.get("exposure") or {}) for r in res]
+            if any(e is not None for e in exposed):
+                ax.scatter([i for i, e in zip(x, exposed) if e is not None], [e for e in exposed if e is not None],
+                           marker="D", color="k", s=18, zorder=3, label="dSR, planner-exposed subset")
+            ax.axhline(0, color="grey", lw=0.8)
+        elif "same-top" in title:
+            ax.set_ylim(0, 1.05)
+        ax.set_title(title, fontsize=10)
+        ax.set_xticks(x, labels, rotation=60, ha="right", fontsize=8)
+        ax.legend(fontsize=7, loc="best")
+    counts = check_counts(report) if report["checks"] else "no checks"
+    fig.suptitle(f"{report['model']['spec']} on {report['env']}, {report.get('profile', '')} planner; blue: visual, "
+                 f"orange: temporal; red outline: failed check, grey hatch: undecidable; {counts}", fontsize=10)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
     return buf.getvalue()
 
 
-def html(report: dict, frontier_pngs: dict[str, bytes] | None = None) -> str:
+def _exposed_dsr(exposure: dict) -> float | None:
+    """dSR on a temporal condition's planner-exposed subset (degraded minus clean success rate), None if none."""
+    sub = exposure.get("exposed_subset") if exposure.get("kind") else None
+    if not sub or not sub.get("n"):
+        return None
+    return (sub["degraded_successes"] - sub["clean_successes"]) / sub["n"]
+
+
+def html(report: dict, frontier_pngs: dict[str, bytes] | None = None, images: dict[str, bytes] | None = None) -> str:
+    """A self-contained page: the stage-wise figure, the table, each condition's worst-task window, breaking points."""
     def img(png: bytes, alt: str) -> str:
         return f"<img alt='{alt}' src='data:image/png;base64,{base64.b64encode(png).decode()}' style='max-width:100%'>"
 
@@ -384,7 +438,16 @@ def html(report: dict, frontier_pngs: dict[str, bytes] | None = None) -> str:
     if report["conditions"]:
         table = "".join("<tr>" + "".join(f"<td>{html_lib.escape(c)}</td>" for c in r) + "</tr>" for r in rows(report))
         head = "".join(f"<th>{html_lib.escape(h)}</th>" for h in HEADER)
-        body += [img(figure_png(report), "stage-wise figure"), f"<table><tr>{head}</tr>{table}</table>"]
+        body += [img(figure_png(report), "stage-wise figure"), f"<p>{html_lib.escape(FIGURE_CAPTION)}</p>",
+                 f"<table><tr>{head}</tr>{table}</table>"]
+    if images:
+        body.append("<h2>What the model saw</h2><p>Per condition, its worst task's first planning window (the "
+                    "history the planner consumed at the start state): clean sensing above, degraded below; "
+                    "<code>t=</code> is the env step each entry shows, <code>*</code> marks a corrupted entry.</p>")
+        for key, png in images.items():
+            meta = report.get("frames", {}).get(key, {})
+            body.append(f"<h3>{html_lib.escape(key)}: {html_lib.escape(meta.get('task', ''))} "
+                        f"({html_lib.escape(meta.get('why', ''))})</h3>" + img(png, f"first window under {key}"))
     for name, png in (frontier_pngs if frontier_pngs is not None else frontier_figures(report)).items():
         body.append(f"<h2>Breaking points: {html_lib.escape(name)}</h2>" + img(png, f"breaking points of {name}"))
     return (f"<!doctype html><html><head><meta charset='utf-8'><title>wmrobust report</title><style>"
@@ -395,7 +458,12 @@ def html(report: dict, frontier_pngs: dict[str, bytes] | None = None) -> str:
             f"<pre>{html_lib.escape(markdown(report))}</pre></body></html>")
 
 
-def write_reports(report: dict, folder: Path) -> Path:
+def frames_file(key: str) -> str:
+    """The PNG beside the report holding condition ``key``'s worst-task window (``dinowm/low_light`` -> a file name)."""
+    return f"frames-{key.replace('/', '-')}.png"
+
+
+def write_reports(report: dict, folder: Path, images: dict[str, bytes] | None = None) -> Path:
     """``report.json``, ``report.md``, ``report.html`` (and breaking-point plots) into ``folder``, as one set.
 
     The files are written to a fresh folder beside ``folder`` and swapped in by rename, so a reader never sees
@@ -405,16 +473,17 @@ def write_reports(report: dict, folder: Path) -> Path:
     """
     if report.get("interrupted") and _holds_complete_report(folder):
         folder = folder.with_name(folder.name + ".interrupted")
-    pngs = frontier_figures(report)
+    pngs, images = frontier_figures(report), images or {}
     files = {f"frontier-{name}.png": png for name, png in pngs.items()}
+    files |= {frames_file(key): png for key, png in images.items()}
     files |= {"report.json": json.dumps(report, indent=1, allow_nan=True).encode(),
-              "report.md": markdown(report).encode(), "report.html": html(report, pngs).encode()}
+              "report.md": markdown(report).encode(), "report.html": html(report, pngs, images).encode()}
     write_folder_atomic(folder, files, keep=lambda name: not _is_report_file(name))
     return folder
 
 
 def _is_report_file(name: str) -> bool:
-    return name.startswith(("report.", "frontier-")) and name.endswith((".json", ".md", ".html", ".png"))
+    return name.startswith(("report.", "frontier-", "frames-")) and name.endswith((".json", ".md", ".html", ".png"))
 
 
 def _holds_complete_report(folder: Path) -> bool:

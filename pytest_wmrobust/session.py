@@ -40,6 +40,7 @@ class ConditionResult:
     stage123: dict = field(default_factory=dict)
     stage4: dict = field(default_factory=dict)
     exposure: dict = field(default_factory=dict)
+    frames: dict = field(default_factory=dict)  # the worst task's first-call window as PNG (HTML only, not report.json)
 
     def to_dict(self) -> dict:
         return {"condition": self.condition, "model": self.model, "clean_solved_only": self.clean_solved_only,
@@ -208,8 +209,30 @@ class WmSession:
         result.stage123 = stages.aggregate_internal(internal)
         result.stage4 = stages.outcome(clean_eps, deg_eps)
         result.exposure = stages.exposure(clean_eps, deg_eps)
+        result.frames = self._worst_task_frames(tasks, result, cond)
         self.results[name, clean_solved_only] = result
         return result
+
+    def _worst_task_frames(self, tasks: list, result: ConditionResult, cond) -> dict:  # noqa: ANN001 - Condition
+        """The first-call window of the condition's worst task, clean beside degraded, as a PNG for the HTML report.
+
+        Worst: the down-flip whose terminal error grew most, else the largest Stage 1 shift.
+        """
+        from .gallery import window_pair
+
+        rows = result.per_task
+        flips = [r for r in rows if r["clean"]["success"] and not r["degraded"]["success"]]
+        if flips:
+            row = max(flips, key=lambda r: r["degraded"]["terminal_error_mm"] - r["clean"]["terminal_error_mm"])
+            why = "down-flip with the largest terminal-error increase"
+        else:
+            row = max(rows, key=lambda r: r["d_repr"] if r["d_repr"] == r["d_repr"] else -1.0)
+            why = "largest Stage 1 shift"
+        task = next(t for t in tasks if t.id == row["task"])
+        stream, _ = self.agent.start(task, cond, self.settings.seed)
+        seen = stream.window()  # the first planning call's window, as the run consumed it
+        title = f"{cond.name} on {task.id}: {why} (D_repr {row['d_repr']:.3g})"
+        return {"task": task.id, "why": why, "png": window_pair(stream.clean_window(), seen, title)}
 
     def _degraded_task(self, task, cond) -> dict:  # noqa: ANN001 - tasks.Task, degradations.Condition
         """One task under one condition: the closed-loop episode and Stages 1-3 of its first planning call."""

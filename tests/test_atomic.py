@@ -44,7 +44,7 @@ MINIMAL = {"schema": report.SCHEMA, "version": report.SCHEMA_VERSION, "model": {
 
 def test_an_interrupted_report_never_replaces_a_complete_one(tmp_path, monkeypatch):
     monkeypatch.setattr(report, "markdown", lambda r: "md")
-    monkeypatch.setattr(report, "html", lambda r, pngs: "html")
+    monkeypatch.setattr(report, "html", lambda r, pngs, images: "html")
     folder = tmp_path / "out"
     assert report.write_reports(MINIMAL | {"interrupted": False, "seed": 1}, folder) == folder
     partial = report.write_reports(MINIMAL | {"interrupted": True, "seed": 2}, folder)

@@ -5,6 +5,7 @@ short: they test the plumbing (real rendering, real model, real xdist), not the
 model's robustness, which the shipped model's own runs report.
 """
 
+import base64
 import json
 
 import pytest
@@ -142,5 +143,10 @@ def test_failures_read_as_verdicts_and_undecidable_checks_are_skipped_with_their
     report = json.loads((pytester.path / "out" / "report.json").read_text())
     outcome = next(c for c in report["checks"] if c["check"] == "task_outcome")
     assert outcome["outcome"] == "undecidable" and "at least 12 tasks" in outcome["undecidable"]
+    # the HTML shows what the model saw on the worst task, clean above degraded; the picture sits beside the report
+    frames = report["frames"]["low_light"]
+    assert frames["task"] in {"scene-drawer-000", "scene-drawer-001"} and frames["why"]
+    picture = (pytester.path / "out" / frames["file"]).read_bytes()
+    assert picture.startswith(b"\x89PNG") and base64.b64encode(picture).decode() in (pytester.path / "out" / "report.html").read_text()
     long = run(pytester, checkpoint, "--wm-conditions=low_light", "--tb=long", "-k", "representation")
     assert "def test_representation_shift" in long.stdout.str()  # whoever wants the traceback still gets it
