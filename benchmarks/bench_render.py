@@ -1,6 +1,8 @@
 """Median milliseconds per 224x224 frame for both envs: OGBench's default quality, then each fast
 setting added cumulatively, measured side by side (interleaved rounds) on one core.
 
+The first row is ``--wm-render ogbench``, the last ``--wm-render fast`` (the default).
+
     python benchmarks/bench_render.py [--rounds 8] [--frames 5]
 
 Also prints each setting's mean absolute pixel difference to the default render of the same states.
@@ -18,11 +20,11 @@ import numpy as np
 import pytest_wmrobust.envs as envs  # chooses the GL backend and LP_NUM_THREADS=0 before mujoco loads
 
 STEPS = [
-    ("OGBench default (shadow 4096, MSAA 4)", envs.OGBENCH_DEFAULT),
+    ("OGBench default (= --wm-render ogbench)", envs.RENDERS["ogbench"]),
     ("+ shadow map 1024", replace(envs.OGBENCH_DEFAULT, shadowsize=1024)),
     ("+ shadows off", replace(envs.OGBENCH_DEFAULT, shadowsize=1024, shadows=False)),
     ("+ multisampling off", replace(envs.OGBENCH_DEFAULT, shadowsize=1024, shadows=False, offsamples=0)),
-    ("+ robot meshes at 10% (= FAST)", envs.FAST),
+    ("+ robot meshes at 10% (= --wm-render fast)", envs.RENDERS["fast"]),
 ]
 
 
@@ -58,10 +60,10 @@ def main() -> None:
     print(f"backend MUJOCO_GL={os.environ.get('MUJOCO_GL')}  LP_NUM_THREADS={os.environ.get('LP_NUM_THREADS')}")
     results = {name: bench_env(name, args.rounds, args.frames) for name in envs.ENV_NAMES}
     header = "".join(f" | {name + ' ms':>16} | {'px diff':>7}" for name in results)
-    print(f"{'setting (cumulative)':<40}{header}")
+    print(f"{'setting (cumulative)':<44}{header}")
     for i, (label, _) in enumerate(STEPS):
         row = "".join(f" | {results[n][i][1]:>16.1f} | {results[n][i][2]:>7.2f}" for n in results)
-        print(f"{label:<40}{row}")
+        print(f"{label:<44}{row}")
 
 
 if __name__ == "__main__":

@@ -46,6 +46,34 @@ class Block(nn.Module):
         return x + self.mlp(self.norm2(x))
 
 
+class PatchViT(nn.Module):
+    """The ViT trunk both shipped encoders share: patch embedding, learned positions (and a CLS token), pre-norm
+    blocks, a final norm. Subclasses add their heads; the attribute names are the checkpoints' key names."""
+
+    def __init__(self, image_size: int, patch: int, dim: int, depth: int, heads: int, cls: bool = False):
+        super().__init__()
+        self.patch = patch
+        self.embed = nn.Linear(3 * patch * patch, dim)
+        if cls:
+            self.cls = nn.Parameter(torch.zeros(1, 1, dim))
+        self.pos = nn.Parameter(torch.randn(1, (image_size // patch) ** 2 + cls, dim) * 0.02)
+        self.blocks = nn.ModuleList(Block(dim, heads) for _ in range(depth))
+        self.norm = nn.LayerNorm(dim)
+
+    def tokens(self, images: torch.Tensor) -> torch.Tensor:
+        """(B, 3, H, W) in [-1, 1] -> (B, [1 +] N, dim): embedded patches (after the CLS token) plus positions."""
+        x = self.embed(patchify(images, self.patch))
+        if hasattr(self, "cls"):
+            x = torch.cat([self.cls.expand(x.shape[0], -1, -1), x], 1)
+        return x + self.pos
+
+    def trunk(self, x: torch.Tensor) -> torch.Tensor:
+        """Tokens through every block and the final norm."""
+        for block in self.blocks:
+            x = block(x)
+        return self.norm(x)
+
+
 def frame_causal_mask(frames: int, tokens: int) -> torch.Tensor:
     """Boolean (frames*tokens)^2 mask: a token sees every token of its own and earlier frames."""
     frame_of = torch.arange(frames).repeat_interleave(tokens)

@@ -58,10 +58,21 @@ class RunCache:
         assert value is not None  # (waiting never gives up on a busy entry)
         return value
 
-    def get_all(self, jobs: list[tuple[dict, Callable[[], dict], Callable[[dict], bool]]]) -> list[dict]:
-        """``get`` for each ``(fields, compute, valid)``; entries busy in another process are read once it is done."""
-        values = [self._get(*job, wait=False) for job in jobs]
-        return [v if v is not None else self.get(*job) for v, job in zip(values, jobs, strict=True)]
+    def get_all(self, jobs: list[tuple[dict, Callable[[], dict], Callable[[dict], bool]]],
+                done: Callable[[int, bool], None] | None = None) -> list[dict]:
+        """``get`` for each ``(fields, compute, valid)``; entries busy in another process are read once it is done.
+
+        ``done(index, computed)`` is told of each value as soon as it is there (``computed``: by this call).
+        """
+        def one(i: int, wait: bool) -> dict | None:
+            before = self.computed
+            value = self._get(*jobs[i], wait=wait)
+            if value is not None and done is not None:
+                done(i, self.computed > before)
+            return value
+
+        values = [one(i, wait=False) for i in range(len(jobs))]
+        return [v if v is not None else one(i, wait=True) for i, v in enumerate(values)]
 
     def _get(self, fields: dict, compute: Callable[[], dict], valid: Callable[[dict], bool], wait: bool) -> dict | None:
         """The value, or None when ``wait`` is off and another process holds the entry's lock (it is computing it)."""

@@ -107,7 +107,7 @@ def mismatches(current: dict, baseline: dict, short: Callable[[object], str] = r
     """
     out = [f"{key}: baseline {short(baseline.get(key))}, this run {short(current.get(key))}" for key in IDENTITY
            if current.get(key) != baseline.get(key)]
-    for side, report in (("baseline", baseline), ("this run", current)):
+    for side, report in (("the baseline", baseline), ("this run", current)):
         if report.get("simulator_drift"):
             out.append(f"{side} ran with simulator drift ({report['simulator_drift'].get('summary', 'recorded')})")
     return out

@@ -131,6 +131,9 @@ OPTIONS: tuple[Option, ...] = (
            metavar="A,B"),
     Option("--wm-profile", "wm_profile", "planner profile: paper (300x30, default), cpu (300x10) or smoke (plumbing only)",
            _choice("planner profile", ("paper", "cpu", "smoke")), default="paper", metavar="NAME"),
+    Option("--wm-render", "wm_render", "how frames are rendered: fast (default; the shipped models and their data) or "
+           "ogbench (OGBench's default quality, what upstream models were trained on; ~20x slower per frame)",
+           _choice("render", registry.RENDERS), default="fast", metavar="NAME"),
     Option("--wm-checkpoint", "wm_checkpoint", "weights to load instead of the shipped ones", str, metavar="PATH"),
     Option("--wm-device", "wm_device", "torch device for the model (default cpu); cuda:* gives xdist worker gwN the "
            "GPU N (mod the GPU count)", _device, default="cpu", metavar="DEV"),

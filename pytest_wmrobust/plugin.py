@@ -37,7 +37,8 @@ def pytest_configure(config: pytest.Config) -> None:
     gate = _gate(settings) if settings.compare is not None else None
     drift = _preflight(config, settings, gate)
     config.stash[SETTINGS] = settings
-    config.stash[RUN.state] = RunState(settings, table, gate, drift)
+    config.stash[RUN.state] = state = RunState(settings, table, gate, drift)
+    _live_progress(config, state)
     config.pluginmanager.register(conditions, "wmrobust-conditions")
     config.pluginmanager.register(run, "wmrobust-run")
     config.pluginmanager.register(fuzz, "wmrobust-fuzz")
@@ -46,6 +47,27 @@ def pytest_configure(config: pytest.Config) -> None:
     config.pluginmanager.register(Collector(config), "wmrobust-collector")
     if settings.suite is not None:
         _collect_suite(config, settings.suite)
+
+
+def _live_progress(config: pytest.Config, state) -> None:  # noqa: ANN001 - RunState
+    """Finished episodes go to a progress board on the reporting process: directly, or from xdist workers by channel."""
+    from . import live
+
+    if hasattr(config, "workerinput"):
+        if live.ENV_KEY in config.workerinput:
+            state.progress = live.Sender(config.workerinput[live.ENV_KEY])
+        return
+    import importlib
+
+    from . import registry, tasks
+
+    settings = state.settings
+    suite = importlib.import_module(f"pytest_wmrobust.suites.{settings.suite}") if settings.suite else None
+    conditions = settings.conditions or getattr(suite, "CONDITIONS", registry.CONDITIONS)
+    n_tasks = len(tasks.pick(tasks.load(settings.env), settings.tasks))
+    progress = live.LiveProgress(config, len(settings.models) * n_tasks * (1 + len(conditions)))
+    state.progress = progress.board.update
+    config.pluginmanager.register(progress, "wmrobust-live")
 
 
 def _preflight(config: pytest.Config, settings, gate) -> dict | None:  # noqa: ANN001 - RunSettings, gate tuple
@@ -64,7 +86,8 @@ def _preflight(config: pytest.Config, settings, gate) -> dict | None:  # noqa: A
         run_tasks = tasks.pick(taskset, settings.tasks)
         drift = preflight.simulator(settings, taskset, run_tasks)
         if gate is not None:
-            preflight.baseline_identity(settings, taskset, stack.numerics(settings.device), gate[0])
+            preflight.baseline_identity(settings, taskset, stack.numerics(settings.device, render=settings.render),
+                                        gate[0])
     except (preflight.PreflightError, tasks.TaskSetError) as err:
         raise pytest.UsageError(str(err)) from None
     return drift

@@ -85,31 +85,64 @@ def models(settings: RunSettings) -> dict:
 
 
 def simulator(settings: RunSettings, taskset, tasks: list) -> dict | None:  # noqa: ANN001 - tasks.TaskSet
-    """Render the run's start frames and compare them with the task set's digests.
+    """Render the run's start frames (``--wm-render``) and compare them with the task set's digests of that render.
 
     ``None`` when every frame matches; with ``--wm-allow-drift`` the drift record the report keeps (and the
     gate refuses); otherwise ``PreflightError`` naming both stacks and the ways forward.
     """
     from . import envs, stack
-    from .tasks import frame_sha
+    from .tasks import TaskSetError, frame_sha
 
-    env = envs.make(settings.env)
+    run_stack = stack.simulator(settings.render)
     try:
-        differ = [t.id for t in tasks if frame_sha(env.reset_to(t.start_state)) != t.start_frame_sha]
+        expected, built_stack = _start_digests(settings.render, taskset, tasks)
+    except TaskSetError as err:  # no digests of this render for these tasks: nothing to check against
+        if settings.allow_drift:
+            return {"summary": f"start frames not checked: {err}", "tasks": [], "taskset_stack": None,
+                    "run_stack": run_stack}
+        raise PreflightError(f"--wm-render {settings.render}: {err}; or pass --wm-allow-drift to run unchecked "
+                             "(recorded in the report, which the release gate then refuses)") from None
+    env = envs.make(settings.env, envs.RENDERS[settings.render])
+    try:
+        differ = [t.id for t in tasks if frame_sha(env.reset_to(t.start_state)) != expected[t.id]]
     finally:
         env.close()
     if not differ:
         return None
-    built, here = stack.describe(taskset.simulator), stack.describe(stack.simulator())
-    summary = (f"{len(differ)} of {len(tasks)} start frames render differently (first: {differ[0]}); task set built "
+    built, here = stack.describe(built_stack), stack.describe(run_stack)
+    made = "task set built" if settings.render == "fast" else f"{settings.render} digests made"
+    summary = (f"{len(differ)} of {len(tasks)} start frames render differently (first: {differ[0]}); {made} "
                f"with {built}; this install has {here}")
     if settings.allow_drift:
-        return {"summary": summary, "tasks": differ, "taskset_stack": taskset.simulator, "run_stack": stack.simulator()}
+        return {"summary": summary, "tasks": differ, "taskset_stack": built_stack, "run_stack": run_stack}
+    if settings.render == "fast":
+        where, rebuild = f"{settings.env} task set", ("rebuild the task set on this one (python -m pytest_wmrobust.tasks "
+                                                      f"build --env {settings.env} --out FILE)")
+    else:
+        from .frame_digests import build_command
+
+        where = f"{settings.env} task set, --wm-render {settings.render}"
+        rebuild = f"rebuild its {settings.render} frame digests on this one ({build_command(settings.env, settings.render)})"
     raise PreflightError(
-        f"{settings.env} task set: {summary}. Its replays and every committed number assume the stack it was built "
-        "with: install that stack (scripts/setup installs requirements.lock), or rebuild the task set on this one "
-        f"(python -m pytest_wmrobust.tasks build --env {settings.env} --out FILE), or pass --wm-allow-drift to run "
-        "anyway (recorded in the report, which the release gate then refuses)")
+        f"{where}: {summary}. Its replays and every committed number assume the stack it was built "
+        f"with: install that stack (scripts/setup installs requirements.lock), or {rebuild}, or pass --wm-allow-drift "
+        "to run anyway (recorded in the report, which the release gate then refuses)")
+
+
+def _start_digests(render: str, taskset, tasks: list) -> tuple[dict[str, str], dict]:  # noqa: ANN001 - tasks.TaskSet
+    """The stored start-frame digest of each run task in ``render`` and the stack that made them; ``TaskSetError``."""
+    if render == "fast":  # the task set's own digests
+        return {t.id: t.start_frame_sha for t in tasks}, taskset.simulator
+    from . import frame_digests
+    from .tasks import TaskSetError
+
+    digests = frame_digests.load(taskset, render)
+    missing = [t.id for t in tasks if t.id not in digests.start]
+    if missing:
+        raise TaskSetError(f"{taskset.env} task set: its {render} frame digests lack {len(missing)} of the run's tasks "
+                           f"(first: {missing[0]}); rebuild them with "
+                           f"{frame_digests.build_command(taskset.env, render)}")
+    return digests.start, digests.simulator
 
 
 def baseline_identity(settings: RunSettings, taskset, numerics: dict, baseline: dict) -> None:  # noqa: ANN001

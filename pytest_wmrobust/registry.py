@@ -15,6 +15,7 @@ BUILTIN_MODELS: dict[str, str] = {
 }
 
 ENVS: tuple[str, ...] = ("scene-drawer", "cube")
+RENDERS: tuple[str, ...] = ("fast", "ogbench")  # --wm-render; ``envs.RENDERS`` holds their settings (checked in tests)
 # The ten condition names, in Table 1 order (``degradations.CONDITIONS`` is checked against this in tests).
 CONDITIONS: tuple[str, ...] = (
     "low_light", "overexposure", "motion_blur", "transient_occlusion", "water_drop",

@@ -50,6 +50,7 @@ def build_report(collector) -> dict:  # noqa: ANN001 - collector.Collector
         "suite": settings.suite, "model": {"spec": settings.wm, "digest": collector.run.get("model_digest")},
         "env": settings.env, "taskset": {"version": collector.run.get("taskset_version"), "tasks": settings.tasks},
         "seed": settings.seed, "planner": collector.run.get("planner"), "profile": settings.profile,
+        "render": settings.render,
         "d_step": collector.run.get("d_step"), "packages": _versions(),
         "numerics": collector.run.get("numerics"), "simulator_drift": state.drift,
         "measures": {
@@ -452,7 +453,7 @@ def html(report: dict, frontier_pngs: dict[str, bytes] | None = None, images: di
         body.append(f"<h2>Breaking points: {html_lib.escape(name)}</h2>" + img(png, f"breaking points of {name}"))
     return (f"<!doctype html><html><head><meta charset='utf-8'><title>wmrobust report</title><style>"
             f"body{{font-family:sans-serif;margin:2em}}td,th{{padding:3px 8px;border-bottom:1px solid #ddd;"
-            f"text-align:left}}</style></head><body><h1>wmrobust: {html_lib.escape(report['model']['spec'])} on "
+            f"text-align:left}}pre{{font-size:12px;overflow-x:auto;background:#f6f6f6;padding:1em}}</style></head><body><h1>wmrobust: {html_lib.escape(report['model']['spec'])} on "
             f"{html_lib.escape(report['env'])}</h1><p>{html_lib.escape(report['created'])}, seed {report['seed']}, "
             f"planner {html_lib.escape(str(report['planner']))}</p>{''.join(body)}"
             f"<pre>{html_lib.escape(markdown(report))}</pre></body></html>")

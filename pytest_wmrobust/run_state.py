@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import pytest
@@ -20,13 +21,14 @@ class RunState:
     drift: dict | None = None  # start frames that render differently from the task set's digests (--wm-allow-drift)
 
     sessions: dict = field(default_factory=dict)
+    progress: Callable[[dict], None] | None = None  # where finished episodes are announced (``live``)
 
     def session_for(self, model: str):  # noqa: ANN201 - session.WmSession (imports torch and mujoco on first use)
         """The session of ``model`` (one of ``settings.models``), built on first use."""
         if model not in self.sessions:
             from .session import WmSession
 
-            self.sessions[model] = WmSession(self.settings, self.settings.cache, model)
+            self.sessions[model] = WmSession(self.settings, self.settings.cache, model, self.progress)
         return self.sessions[model]
 
     @property

@@ -11,6 +11,7 @@ Data flows one way: env -> sensing -> model -> planner -> stages -> report.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -51,8 +52,10 @@ class ConditionResult:
 class WmSession:
     """Lazily built run objects and memoised condition results."""
 
-    def __init__(self, settings: RunSettings, cache_dir: Path, model: str | None = None):
+    def __init__(self, settings: RunSettings, cache_dir: Path, model: str | None = None,
+                 progress: Callable[[dict], None] | None = None):
         self.settings = settings
+        self.progress = progress  # told of each finished episode (``live``)
         self.model = model or settings.wm  # the --wm spec this session loads
         self.cache_dir = cache_dir
         self.results: dict[tuple[str, bool], ConditionResult] = {}
@@ -64,7 +67,7 @@ class WmSession:
     def env(self):  # noqa: ANN201 - envs.ManipEnv
         from . import envs
 
-        return envs.make(self.settings.env)
+        return envs.make(self.settings.env, envs.RENDERS[self.settings.render])
 
     @cached_property
     def taskset(self):  # noqa: ANN201 - tasks.TaskSet
@@ -123,7 +126,7 @@ class WmSession:
         """The numeric stack of this process (``stack.numerics``): part of every cache key and of the report."""
         from . import stack
 
-        return stack.numerics(self.settings.device, "fp32")
+        return stack.numerics(self.settings.device, "fp32", self.settings.render)
 
     def run_fields(self) -> dict:
         """What identifies this run's numbers (also the clean-cache key, with the task id)."""
@@ -178,8 +181,16 @@ class WmSession:
     @cached_property
     def solved_tasks(self) -> list:
         """The run's tasks this model solves under clean sensing (clean runs cached as for every condition)."""
-        clean = self.clean_cache.get_all([self._clean_job(t) for t in self.tasks])
+        clean = self.clean_cache.get_all([self._clean_job(t) for t in self.tasks], self._announce("clean", self.tasks))
         return [t for t, ep in zip(self.tasks, clean, strict=True) if ep["success"]]
+
+    def _announce(self, kind: str, tasks: list, condition: str | None = None) -> Callable[[int, bool], None] | None:
+        """The ``done`` callback of a cache pass that tells ``progress`` of each finished episode."""
+        if self.progress is None:
+            return None
+        progress = self.progress
+        return lambda i, computed: progress({"model": self.model, "kind": kind, "condition": condition,
+                                             "task": tasks[i].id, "of": len(tasks), "computed": computed})
 
     def condition(self, name: str, clean_solved_only: bool = False) -> ConditionResult:
         """Stages 1-4 of condition ``name`` on every task, or on the clean-solved ones (gathered on first request)."""
@@ -194,11 +205,12 @@ class WmSession:
         if not tasks:
             raise ValueError(f"{self.model} solves none of the {len(self.tasks)} {self.settings.env} tasks under clean "
                              "sensing, so no task is left to degrade")
-        cleans = self.clean_cache.get_all([self._clean_job(t) for t in tasks])
+        cleans = self.clean_cache.get_all([self._clean_job(t) for t in tasks], self._announce("clean", tasks))
         jobs = [(self.run_fields() | {"task": t.id, "condition": cond.to_dict()},
                  lambda t=t: self._degraded_task(t, cond), _is_degraded_record) for t in tasks]
         internal, clean_eps, deg_eps = [], [], []
-        for task, clean_record, entry in zip(tasks, cleans, self.degraded_cache.get_all(jobs), strict=True):
+        entries = self.degraded_cache.get_all(jobs, self._announce("degraded", tasks, name))
+        for task, clean_record, entry in zip(tasks, cleans, entries, strict=True):
             clean, degraded = Episode(**clean_record), Episode(**entry["degraded"])
             internal.append(stages.InternalStages(**entry["internal"]))
             clean_eps.append(clean)

@@ -21,6 +21,7 @@ class RunSettings:
     tasks: int | tuple[int, ...] | None = None  # the first N tasks, or these task numbers
     conditions: tuple[str, ...] = ()
     profile: str = "paper"
+    render: str = "fast"  # --wm-render: the envs.RENDERS settings every frame of the run is rendered with
     checkpoint: str | None = None
     device: str = "cpu"
     threads: int = 1
@@ -56,9 +57,9 @@ class RunSettings:
         env = v["wm_env"] or ("cube" if v["suite"] == "cube" else "scene-drawer")
         return cls(
             wm=models[0], models=models, suite=v["suite"], seed=v["wm_seed"], env=env, tasks=v["wm_tasks"],
-            conditions=v["wm_conditions"] or (), profile=v["wm_profile"], checkpoint=v["wm_checkpoint"],
-            device=v["wm_device"], threads=v["wm_threads"], fuzz_profile=v["wm_fuzz_profile"],
-            frontier_steps=v["wm_frontier_steps"],
+            conditions=v["wm_conditions"] or (), profile=v["wm_profile"], render=v["wm_render"],
+            checkpoint=v["wm_checkpoint"], device=v["wm_device"], threads=v["wm_threads"],
+            fuzz_profile=v["wm_fuzz_profile"], frontier_steps=v["wm_frontier_steps"],
             report=None if v["wm_report"] is None else here / v["wm_report"],
             cache=here / v["wm_cache"] if v["wm_cache"] else Path(config.rootpath) / ".wmrobust-cache",
             compare=None if v["wm_compare"] is None else here / v["wm_compare"], compare_fail=v["wm_compare_fail"],

@@ -3,7 +3,8 @@
 Two records, both plain dicts so they go into task sets, cache keys and reports
 unchanged:
 
-* ``simulator()``: mujoco, dm_control, ogbench and the render settings. Replayed
+* ``simulator()``: mujoco, dm_control, ogbench and the render settings (``--wm-render``;
+  the default, fast, gives the record every committed task set and report holds). Replayed
   states and rendered frames depend on these (mujoco 4.0.1 -> 4.1.0 moves both),
   so a task set stores the record it was built with and a run checks its start
   frames against the stored digests before planning.
@@ -27,18 +28,18 @@ def _version(name: str) -> str | None:
         return None
 
 
-def simulator() -> dict:
-    """Versions of the simulator packages and the render settings frames are made with."""
+def simulator(render: str = "fast") -> dict:
+    """Versions of the simulator packages and the settings of ``render`` (a ``--wm-render`` name) frames are made with."""
     from dataclasses import asdict
 
-    from .envs.render_settings import FAST
+    from .envs.render_settings import by_name
 
-    return {name: _version(name) for name in SIMULATOR_PACKAGES} | {"render": asdict(FAST)}
+    return {name: _version(name) for name in SIMULATOR_PACKAGES} | {"render": asdict(by_name(render))}
 
 
-def numerics(device: str = "cpu", precision: str = "fp32") -> dict:
-    """The simulator record, the numeric packages, and how the model computes (precision, device kind)."""
-    return {"simulator": simulator(), **{name: _version(name) for name in NUMERIC_PACKAGES},
+def numerics(device: str = "cpu", precision: str = "fp32", render: str = "fast") -> dict:
+    """The simulator record (of ``render``), the numeric packages, and how the model computes (precision, device)."""
+    return {"simulator": simulator(render), **{name: _version(name) for name in NUMERIC_PACKAGES},
             "precision": precision, "device": device.split(":")[0]}
 
 

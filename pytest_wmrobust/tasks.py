@@ -1,6 +1,7 @@
 """Fixed task sets: cuts of scripted-oracle trajectories, stored under ``fixtures/tasksets/``.
 
     python -m pytest_wmrobust.tasks build --env scene-drawer --n 50 --seed 0
+    python -m pytest_wmrobust.tasks frames --env scene-drawer --render ogbench  # see frame_digests
 
 A task (method section 3) is a pre-roll of ``preroll`` env steps ending at the
 start state, and the goal ``goal_offset`` steps later on the same oracle
@@ -25,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import registry
 from .atomic import write_bytes_atomic
 from .progress import Progress
 from .seeding import stable_seed
@@ -212,12 +214,22 @@ def main(argv: list[str] | None = None) -> None:
     b.add_argument("--n", type=int, default=50)
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--out", type=Path, default=None, help="default: the shipped fixtures/tasksets/<env>.npz")
+    f = sub.add_parser("frames", help="write a shipped task set's frame digests in another render (a sidecar file "
+                       "beside it; the fast digests are in the task set itself)")
+    f.add_argument("--env", required=True, choices=ENVS)
+    f.add_argument("--render", required=True, choices=[r for r in registry.RENDERS if r != "fast"])
+    f.add_argument("--n", type=int, default=None, help="only the first N tasks (default: all)")
+    f.add_argument("--out", type=Path, default=None, help="default: the shipped fixtures/tasksets/<env>.<render>-frames.json")
     s = sub.add_parser("show", help="summarise a task set")
     s.add_argument("env_or_path")
     args = parser.parse_args(argv)
+    command = "python -m pytest_wmrobust.tasks " + " ".join(sys.argv[1:] if argv is None else argv)
     if args.command == "build":
-        command = "python -m pytest_wmrobust.tasks " + " ".join(sys.argv[1:] if argv is None else argv)
         build(args.env, args.n, args.seed, out=args.out, command=command)
+    elif args.command == "frames":
+        from . import frame_digests
+
+        frame_digests.build(args.env, args.render, args.n, args.out, command)
     else:
         ts = load(args.env_or_path)
         print(json.dumps(ts.meta, indent=1), f"\n{len(ts)} tasks, version {ts.version[:12]}")

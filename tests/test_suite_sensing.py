@@ -52,6 +52,9 @@ def test_same_numbers_with_and_without_xdist(pytester, checkpoint):
         assert r["schema"] == "pytest-wmrobust/report" and r["version"] == 1 and len(r["checks"]) == 8
     assert json.dumps(numbers(a), sort_keys=True) == json.dumps(numbers(b), sort_keys=True)
     assert [c["passed"] for c in a["checks"]] == [c["passed"] for c in b["checks"]]
+    # live progress on the controller, also from xdist workers: 2 tasks x (clean + 2 conditions) episodes
+    for result in (serial, parallel):
+        result.stdout.fnmatch_lines(["wmrobust: 1/6 episodes (17%)*", "wmrobust: 6/6 episodes (100%)*done*"])
     # xdist's explicit gateways (the form remote machines take: --tx ssh=host//python=...) give the same numbers.
     gateways = run(pytester, checkpoint, "--wm-report=gateways", "--wm-cache=ct", "--tx", "2*popen", "--dist", "load")
     assert gateways.ret == serial.ret

@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ..vit import Block, frame_causal_mask, patchify
+from ..vit import Block, PatchViT, frame_causal_mask, patchify
 
 
 @dataclass(frozen=True)
@@ -76,27 +76,21 @@ def make_encoder(cfg: DinoWMConfig) -> nn.Module:
     return PatchEncoder(cfg)
 
 
-class PatchEncoder(nn.Module):
+class PatchEncoder(PatchViT):
     """ViT over 16x16 patches of a 64 px frame -> (N, token_dim) patch latents, layer-normalised."""
 
     def __init__(self, cfg: DinoWMConfig):
-        super().__init__()
+        super().__init__(cfg.image_size, cfg.patch, cfg.encoder_dim, cfg.encoder_depth, cfg.encoder_heads)
         self.cfg = cfg
-        self.embed = nn.Linear(3 * cfg.patch * cfg.patch, cfg.encoder_dim)
-        self.pos = nn.Parameter(torch.randn(1, cfg.tokens, cfg.encoder_dim) * 0.02)
-        self.blocks = nn.ModuleList(Block(cfg.encoder_dim, cfg.encoder_heads) for _ in range(cfg.encoder_depth))
-        self.norm = nn.LayerNorm(cfg.encoder_dim)
         self.head = nn.Linear(cfg.encoder_dim, cfg.token_dim)
         self.out_norm = nn.LayerNorm(cfg.token_dim, elementwise_affine=False)
 
     def forward(self, images: torch.Tensor, keep: torch.Tensor | None = None) -> torch.Tensor:
         """(B, 3, H, W) in [-1, 1] -> (B, N, token_dim); ``keep`` (B, K) selects visible patches (MAE)."""
-        x = self.embed(patchify(images, self.cfg.patch)) + self.pos
+        x = self.tokens(images)
         if keep is not None:
             x = torch.gather(x, 1, keep[..., None].expand(-1, -1, x.shape[-1]))
-        for block in self.blocks:
-            x = block(x)
-        return self.out_norm(self.head(self.norm(x)))
+        return self.out_norm(self.head(self.trunk(x)))
 
 
 class Predictor(nn.Module):

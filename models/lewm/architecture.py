@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
-from ..vit import Attention, Block, frame_causal_mask, patchify
+from ..vit import Attention, PatchViT, frame_causal_mask
 
 @dataclass(frozen=True)
 class LeWMConfig:
@@ -51,17 +51,12 @@ class LeWMConfig:
     def to_dict(self) -> dict:
         return asdict(self)
 
-class Encoder(nn.Module):
+class Encoder(PatchViT):
     """ViT over patches plus a CLS token; the CLS output through a BatchNorm1d projector is the frame's embedding."""
 
     def __init__(self, cfg: LeWMConfig):
-        super().__init__()
+        super().__init__(cfg.image_size, cfg.patch, cfg.encoder_dim, cfg.encoder_depth, cfg.encoder_heads, cls=True)
         self.cfg = cfg
-        self.embed = nn.Linear(3 * cfg.patch * cfg.patch, cfg.encoder_dim)
-        self.cls = nn.Parameter(torch.zeros(1, 1, cfg.encoder_dim))
-        self.pos = nn.Parameter(torch.randn(1, cfg.tokens + 1, cfg.encoder_dim) * 0.02)
-        self.blocks = nn.ModuleList(Block(cfg.encoder_dim, cfg.encoder_heads) for _ in range(cfg.encoder_depth))
-        self.norm = nn.LayerNorm(cfg.encoder_dim)
         self.projector = nn.Sequential(
             nn.Linear(cfg.encoder_dim, cfg.projector_hidden), nn.BatchNorm1d(cfg.projector_hidden), nn.GELU(),
             nn.Linear(cfg.projector_hidden, cfg.embed_dim),
@@ -69,11 +64,7 @@ class Encoder(nn.Module):
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         """(B, 3, H, W) in [-1, 1] -> (B, embed_dim)."""
-        x = self.embed(patchify(images, self.cfg.patch))
-        x = torch.cat([self.cls.expand(x.shape[0], -1, -1), x], 1) + self.pos
-        for block in self.blocks:
-            x = block(x)
-        return self.projector(self.norm(x[:, 0]))
+        return self.projector(self.trunk(self.tokens(images))[:, 0])
 
 class AdaLNBlock(nn.Module):
     """Transformer block whose norms are shifted, scaled and gated by the condition; gates start at zero."""

@@ -18,6 +18,7 @@ _LAZY = {
     "OracleDriver": "oracle",
     "FAST": "render_settings",
     "OGBENCH_DEFAULT": "render_settings",
+    "RENDERS": "render_settings",
     "RenderSettings": "render_settings",
     "EnvState": "state",
 }

@@ -15,8 +15,8 @@ ENV_NAMES = tuple(ENVS)
 def make(name: str, render_settings: RenderSettings = FAST, seed: int = 0) -> ManipEnv:
     """Build an env (``"scene-drawer"`` or ``"cube"``) reset to the seeded episode ``seed``.
 
-    ``render_settings`` other than ``FAST`` are for benchmarks and checks only: every
-    condition must see frames rendered the same way.
+    ``render_settings`` other than ``FAST`` are for ``--wm-render ogbench`` (upstream models trained on
+    OGBench's default renders), benchmarks and checks: every condition of a run sees frames rendered the same way.
     """
     if name not in ENVS:
         raise ValueError(f"unknown env {name!r}; allowed: {', '.join(ENV_NAMES)}")

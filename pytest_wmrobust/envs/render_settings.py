@@ -32,6 +32,16 @@ class RenderSettings:
 
 OGBENCH_DEFAULT = RenderSettings()
 FAST = RenderSettings(shadowsize=1024, shadows=False, offsamples=0, mesh_ratio=0.1)
+# ``--wm-render`` names (``registry.RENDERS``): fast for the shipped models and their data, ogbench for upstream
+# models trained on OGBench's default renders.
+RENDERS: dict[str, RenderSettings] = {"fast": FAST, "ogbench": OGBENCH_DEFAULT}
+
+
+def by_name(name: str) -> RenderSettings:
+    """The render settings of a ``--wm-render`` name; ``ValueError`` naming the allowed ones."""
+    if name not in RENDERS:
+        raise ValueError(f"unknown render {name!r}; allowed: {', '.join(RENDERS)}")
+    return RENDERS[name]
 
 
 def apply_render_settings(model: mjcf.RootElement, settings: RenderSettings) -> None:
