@@ -33,8 +33,12 @@ def main() -> None:
         without.append(wall(["-p", "no:wmrobust", "--version"]))
     a, b = statistics.median(with_plugin), statistics.median(without)
     print(f"pytest --version, median of {runs}: with plugin {a:.1f} ms, without {b:.1f} ms, added {a - b:+.1f} ms")
-    trace = subprocess.run([sys.executable, "-X", "importtime", "-c", "import pytest, pytest_wmrobust.plugin"],
-                           capture_output=True, text=True, check=True).stderr
+    trace = subprocess.run(
+        [sys.executable, "-X", "importtime", "-c", "import pytest, pytest_wmrobust.plugin"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stderr
     own = sum(int(m.group(1)) for m in re.finditer(r"import time:\s+(\d+) \|\s+\d+ \| +pytest_wmrobust", trace))
     print(f"import of pytest_wmrobust.plugin itself (self time of its modules): {own / 1e3:.1f} ms")
 

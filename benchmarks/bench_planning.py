@@ -30,12 +30,16 @@ def shipped() -> list[str]:
     return [f"{p.parent.name}@{p.stem}" for p in sorted(MODELS.glob("*/*.pt"))]
 
 
-def linear_shapes(model, context: torch.Tensor, past: torch.Tensor, samples: int) -> list[tuple[int, int, int]]:  # noqa: ANN001
+def linear_shapes(model, context: torch.Tensor, past: torch.Tensor, samples: int) -> list[tuple[int, int, int]]:
     """(rows, in, out) of every Linear the predictor runs in one rollout step of ``samples`` candidates."""
     shapes: list[tuple[int, int, int]] = []
-    hooks = [m.register_forward_hook(lambda m, i, o: shapes.append((i[0].numel() // m.in_features, m.in_features,
-                                                                    m.out_features)))
-             for m in model.predictor.modules() if isinstance(m, torch.nn.Linear)]
+    hooks = [
+        m.register_forward_hook(
+            lambda m, i, o: shapes.append((i[0].numel() // m.in_features, m.in_features, m.out_features))
+        )
+        for m in model.predictor.modules()
+        if isinstance(m, torch.nn.Linear)
+    ]
     try:
         model.rollout(context, past, torch.zeros(samples, 1, past.shape[-1]))
     finally:
@@ -78,9 +82,11 @@ def main() -> None:
             mm_times.append(time.perf_counter() - start)
         flops = 2 * calls * sum(r * i * o for r, i, o in shapes)
         p, m = statistics.median(plan_times), statistics.median(mm_times)
-        print(f"{spec} on {env}, {args.threads} thread(s): full CEM plan {settings.samples}x{settings.iterations}x"
-              f"{settings.horizon} median {p:.2f} s; the same {calls * len(shapes)} matmuls alone {m:.2f} s "
-              f"({flops / 1e9:.0f} GFLOP, {flops / m / 1e9:.1f} GFLOP/s); plan / matmuls = {p / m:.2f}")
+        print(
+            f"{spec} on {env}, {args.threads} thread(s): full CEM plan {settings.samples}x{settings.iterations}x"
+            f"{settings.horizon} median {p:.2f} s; the same {calls * len(shapes)} matmuls alone {m:.2f} s "
+            f"({flops / 1e9:.0f} GFLOP, {flops / m / 1e9:.1f} GFLOP/s); plan / matmuls = {p / m:.2f}"
+        )
 
 
 if __name__ == "__main__":

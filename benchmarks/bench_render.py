@@ -38,7 +38,7 @@ def bench_env(name: str, rounds: int, frames: int) -> list[tuple[str, float, flo
     shown = [env.reset_to(state) for env in built]
     times: list[list[float]] = [[] for _ in built]
     for _ in range(rounds):
-        for env, samples in zip(built, times):
+        for env, samples in zip(built, times, strict=True):
             for _ in range(frames):
                 start = time.perf_counter()
                 env.render()
@@ -47,7 +47,7 @@ def bench_env(name: str, rounds: int, frames: int) -> list[tuple[str, float, flo
         env.close()
     return [
         (label, 1000 * float(np.median(samples)), float(np.abs(frame.astype(int) - shown[0]).mean()))
-        for (label, _), samples, frame in zip(STEPS, times, shown)
+        for (label, _), samples, frame in zip(STEPS, times, shown, strict=True)
     ]
 
 

@@ -28,8 +28,21 @@ def main() -> None:
     for n in (int(w) for w in args.workers.split(",")):
         with tempfile.TemporaryDirectory() as tmp:
             start = time.perf_counter()
-            cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--wm=dinowm", "--suite=sensing",
-                   f"--wm-tasks={args.tasks}", f"--wm-profile={args.profile}", "--wm-report=out", "-n", str(n)]
+            cmd = [
+                sys.executable,
+                "-m",
+                "pytest",
+                "-q",
+                "-p",
+                "no:cacheprovider",
+                "--wm=dinowm",
+                "--suite=sensing",
+                f"--wm-tasks={args.tasks}",
+                f"--wm-profile={args.profile}",
+                "--wm-report=out",
+                "-n",
+                str(n),
+            ]
             done = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
             wall = time.perf_counter() - start
             report = json.loads((Path(tmp) / "out" / "report.json").read_text())
@@ -37,10 +50,12 @@ def main() -> None:
         cleans = {t["task"]: t["clean"] for c in report["conditions"].values() for t in c["per_task"]}
         plans = sum(sum(e["plan_seconds"]) for e in [*episodes, *cleans.values()])
         procs = max(1, n)
-        print(f"--wm-tasks {args.tasks}, profile {args.profile}, -n {n}: wall {wall / 60:.1f} min "
-              f"(exit {done.returncode}); {len(episodes) + len(cleans)} episodes, "
-              f"{sum(len(e['plan_seconds']) for e in [*episodes, *cleans.values()])} plans; planning "
-              f"{plans / 60:.1f} process-min = {plans / (wall * procs):.0%} of {procs} process(es)' time")
+        print(
+            f"--wm-tasks {args.tasks}, profile {args.profile}, -n {n}: wall {wall / 60:.1f} min "
+            f"(exit {done.returncode}); {len(episodes) + len(cleans)} episodes, "
+            f"{sum(len(e['plan_seconds']) for e in [*episodes, *cleans.values()])} plans; planning "
+            f"{plans / 60:.1f} process-min = {plans / (wall * procs):.0%} of {procs} process(es)' time"
+        )
         print(done.stdout.strip().splitlines()[-1])
 
 

@@ -11,13 +11,19 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import torch
 from torch import nn
 
 from pytest_wmrobust.atomic import write_bytes_atomic
 from pytest_wmrobust.wm import CheckpointError, file_digest
+
+if TYPE_CHECKING:
+    from .dinowm.model import DinoWM
+    from .lewm.model import LeWM
+
+Stored = TypeVar("Stored", "DinoWM", "LeWM")  # the models kept in this format
 
 VERSION = 1
 
@@ -26,20 +32,33 @@ def shipped(path: Path, model: str, env: str) -> Path:
     """``path``, the shipped weights of ``model`` for ``env``; ``CheckpointError`` naming what is shipped if absent."""
     if not path.exists():
         names = sorted(p.stem for p in path.parent.glob("*.pt"))
-        raise CheckpointError(f"no shipped {model} weights for env {env!r} ({path} missing); shipped: {names or 'none'}")
+        raise CheckpointError(
+            f"no shipped {model} weights for env {env!r} ({path} missing); shipped: {names or 'none'}"
+        )
     return path
 
 
-def save_checkpoint(model: nn.Module, path: Path, provenance: dict, fmt: str, dtype: torch.dtype | None = None) -> Path:
+def save_checkpoint(
+    model: DinoWM | LeWM, path: Path, provenance: dict, fmt: str, dtype: torch.dtype | None = None
+) -> Path:
     """Write ``model`` (config, weights, normalisation, provenance) atomically to ``path``.
 
     ``dtype`` (e.g. float16) stores floating weights smaller; loading casts them back into the model's float32.
     """
     norms = {k: getattr(model, k).detach().cpu().clone() for k in model.NORMS}
-    state = {k: v.to(dtype) if dtype is not None and v.is_floating_point() else v
-             for k, v in model.state_dict().items() if k not in norms}
-    blob = {"format": fmt, "version": VERSION, "config": model.cfg.to_dict(), "state_dict": state,
-            "norms": norms, "provenance": provenance}
+    state = {
+        k: v.to(dtype) if dtype is not None and v.is_floating_point() else v
+        for k, v in model.state_dict().items()
+        if k not in norms
+    }
+    blob = {
+        "format": fmt,
+        "version": VERSION,
+        "config": model.cfg.to_dict(),
+        "state_dict": state,
+        "norms": norms,
+        "provenance": provenance,
+    }
     buf = io.BytesIO()
     torch.save(blob, buf)
     return write_bytes_atomic(path, buf.getvalue())
@@ -48,8 +67,10 @@ def save_checkpoint(model: nn.Module, path: Path, provenance: dict, fmt: str, dt
 def read_blob(path: Path, device: str = "cpu") -> Any:
     """``torch.load(weights_only=True)`` of ``path``, or ``CheckpointError`` naming the file."""
     if path.is_dir():
-        raise CheckpointError(f"checkpoint {path} is a folder, but holds neither an official DINO-WM run (hydra.yaml) "
-                              "nor a stable-worldmodel LeWM (config.json + weights); give a checkpoint file or such a folder")
+        raise CheckpointError(
+            f"checkpoint {path} is a folder, but holds neither an official DINO-WM run (hydra.yaml) "
+            "nor a stable-worldmodel LeWM (config.json + weights); give a checkpoint file or such a folder"
+        )
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} does not exist")
     try:
@@ -65,13 +86,18 @@ def check_state_dict(path: Path, model: nn.Module, found: dict[str, torch.Tensor
     if expected == shapes:
         return
     missing, extra = sorted(expected.keys() - shapes.keys()), sorted(shapes.keys() - expected.keys())
-    wrong = [f"{k}: expected {expected[k]}, found {shapes[k]}" for k in sorted(expected.keys() & shapes.keys())
-             if expected[k] != shapes[k]]
-    raise CheckpointError(f"{path}: weights do not fit the {type(model).__name__} architecture {getattr(model, 'cfg', '')}; "
-                          f"missing {missing[:5]}, unexpected {extra[:5]}, shape mismatches {wrong[:5]}")
+    wrong = [
+        f"{k}: expected {expected[k]}, found {shapes[k]}"
+        for k in sorted(expected.keys() & shapes.keys())
+        if expected[k] != shapes[k]
+    ]
+    raise CheckpointError(
+        f"{path}: weights do not fit the {type(model).__name__} architecture {getattr(model, 'cfg', '')}; "
+        f"missing {missing[:5]}, unexpected {extra[:5]}, shape mismatches {wrong[:5]}"
+    )
 
 
-def load_checkpoint(path: Path, fmt: str, config_cls: type, model_cls: type, device: str = "cpu") -> Any:
+def load_checkpoint(path: Path, fmt: str, config_cls: type, model_cls: type[Stored], device: str = "cpu") -> Stored:
     """The model stored at ``path`` in format ``fmt``; ``CheckpointError`` naming the file and the mismatch."""
     blob = read_blob(path, device)
     if not isinstance(blob, dict) or blob.get("format") != fmt:

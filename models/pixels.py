@@ -51,8 +51,9 @@ def center_crop(images: torch.Tensor, size: int) -> torch.Tensor:
     return images[..., top : top + size, left : left + size]
 
 
-def dinowm_images(frames: np.ndarray, img_size: int, encoder_size: int, device: torch.device | str = "cpu"
-                  ) -> torch.Tensor:
+def dinowm_images(
+    frames: np.ndarray, img_size: int, encoder_size: int, device: torch.device | str = "cpu"
+) -> torch.Tensor:
     """uint8 (..., h, w, 3) -> (prod(...), 3, encoder_size, encoder_size) as DINO-WM feeds its encoder.
 
     DINO-WM's dataset transform (``x / 255``, ``Resize(img_size)``, ``CenterCrop(img_size)``,

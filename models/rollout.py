@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 
 NextLatent = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 
-def slide(predict_next: NextLatent, context: torch.Tensor, past_actions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+def slide(
+    predict_next: NextLatent, context: torch.Tensor, past_actions: torch.Tensor, actions: torch.Tensor
+) -> torch.Tensor:
     """Latents (B, H, L) after each of ``actions`` (B, H, A), starting from ``context`` (1 or B, T, L).
 
     ``predict_next(window (B, T, L), window_actions (B, T, A)) -> (B, L)`` predicts the latent that

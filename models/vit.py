@@ -14,7 +14,7 @@ from torch import nn
 class Attention(nn.Module):
     """Multi-head self-attention through ``scaled_dot_product_attention``."""
 
-    def __init__(self, dim: int, heads: int, dropout: float = 0.0):
+    def __init__(self, dim: int, heads: int, dropout: float = 0.0) -> None:
         super().__init__()
         if dim % heads:
             raise ValueError(f"attention dim {dim} is not divisible by {heads} heads")
@@ -33,7 +33,7 @@ class Attention(nn.Module):
 class Block(nn.Module):
     """Pre-norm transformer block: x + attn(norm(x)), then x + mlp(norm(x))."""
 
-    def __init__(self, dim: int, heads: int, mlp_ratio: float = 4.0, dropout: float = 0.0):
+    def __init__(self, dim: int, heads: int, mlp_ratio: float = 4.0, dropout: float = 0.0) -> None:
         super().__init__()
         hidden = int(dim * mlp_ratio)
         self.norm1 = nn.LayerNorm(dim)
@@ -50,7 +50,7 @@ class PatchViT(nn.Module):
     """The ViT trunk both shipped encoders share: patch embedding, learned positions (and a CLS token), pre-norm
     blocks, a final norm. Subclasses add their heads; the attribute names are the checkpoints' key names."""
 
-    def __init__(self, image_size: int, patch: int, dim: int, depth: int, heads: int, cls: bool = False):
+    def __init__(self, image_size: int, patch: int, dim: int, depth: int, heads: int, cls: bool = False) -> None:
         super().__init__()
         self.patch = patch
         self.embed = nn.Linear(3 * patch * patch, dim)

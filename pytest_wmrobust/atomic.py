@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import IO
 
 
-def write_atomic(path: str | Path, write: Callable[[IO[bytes]], None]) -> Path:
+def write_atomic(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path:
     """Call ``write(f)`` on a temporary file in ``path``'s folder, then rename it to ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -48,7 +48,9 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
-def write_folder_atomic(folder: Path, files: dict[str, bytes], keep: Callable[[str], bool] = lambda name: False) -> Path:
+def write_folder_atomic(
+    folder: Path, files: dict[str, bytes], keep: Callable[[str], bool] = lambda name: False
+) -> Path:
     """Replace ``folder`` by one holding ``files`` (name -> bytes), swapped in by rename.
 
     Plain files already in ``folder`` for which ``keep(name)`` is true are carried over by hard link (or copy).

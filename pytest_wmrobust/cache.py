@@ -16,10 +16,12 @@ next, so two workers on one condition split its tasks instead of queueing.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import cast
 
 from filelock import FileLock, Timeout
 
@@ -36,13 +38,11 @@ def _digest(fields: dict, value: dict) -> str:
 class RunCache:
     """Memory, then disk, then compute, for one kind of entry; counts computed, reused and rejected entries."""
 
-    def __init__(self, root: Path, kind: str):
+    def __init__(self, root: Path, kind: str) -> None:
         self.root = root / kind
         self.kind = kind
-        try:
+        with contextlib.suppress(OSError):  # a read-only or unusable cache: reads may still work, writes are skipped
             self.root.mkdir(parents=True, exist_ok=True)
-        except OSError:
-            pass  # a read-only or unusable cache: reads may still work, writes are skipped
         self.memory: dict[str, dict] = {}
         self.computed = 0
         self.reused = 0
@@ -50,7 +50,9 @@ class RunCache:
         self.unwritable: dict[str, str] = {}  # key -> why its entry could not be stored
 
     def key(self, fields: dict) -> str:
-        return hashlib.sha256(json.dumps({"schema": SCHEMA, "kind": self.kind, **fields}, sort_keys=True).encode()).hexdigest()
+        return hashlib.sha256(
+            json.dumps({"schema": SCHEMA, "kind": self.kind, **fields}, sort_keys=True).encode()
+        ).hexdigest()
 
     def get(self, fields: dict, compute: Callable[[], dict], valid: Callable[[dict], bool]) -> dict:
         """The value for ``fields``: a trusted entry if one exists, else ``compute()``, stored for next time."""
@@ -58,12 +60,16 @@ class RunCache:
         assert value is not None  # (waiting never gives up on a busy entry)
         return value
 
-    def get_all(self, jobs: list[tuple[dict, Callable[[], dict], Callable[[dict], bool]]],
-                done: Callable[[int, bool], None] | None = None) -> list[dict]:
+    def get_all(
+        self,
+        jobs: Sequence[tuple[dict, Callable[[], dict], Callable[[dict], bool]]],
+        done: Callable[[int, bool], None] | None = None,
+    ) -> list[dict]:
         """``get`` for each ``(fields, compute, valid)``; entries busy in another process are read once it is done.
 
         ``done(index, computed)`` is told of each value as soon as it is there (``computed``: by this call).
         """
+
         def one(i: int, wait: bool) -> dict | None:
             before = self.computed
             value = self._get(*jobs[i], wait=wait)
@@ -72,7 +78,8 @@ class RunCache:
             return value
 
         values = [one(i, wait=False) for i in range(len(jobs))]
-        return [v if v is not None else one(i, wait=True) for i, v in enumerate(values)]
+        # waiting for a busy entry's lock, _get always gives the value (computed there if its owner failed)
+        return [v if v is not None else cast(dict, one(i, wait=True)) for i, v in enumerate(values)]
 
     def _get(self, fields: dict, compute: Callable[[], dict], valid: Callable[[dict], bool], wait: bool) -> dict | None:
         """The value, or None when ``wait`` is off and another process holds the entry's lock (it is computing it)."""
@@ -83,17 +90,18 @@ class RunCache:
         path = self.root / f"{key}.json"
         value = self._read(key, path, fields, valid)  # writes are atomic, so a lock-free read sees a whole file or none
         if value is None:
-            lock: FileLock | None = FileLock(str(self.root / f"{key}.lock"), timeout=LOCK_TIMEOUT_S if wait else 0)
+            lock = FileLock(str(self.root / f"{key}.lock"), timeout=LOCK_TIMEOUT_S if wait else 0)
+            held = True
             try:
                 lock.acquire()
             except Timeout:
                 if not wait:
                     return None
-                lock = None
+                held = False
             except OSError:
-                lock = None  # an unwritable cache: compute without the lock
+                held = False  # an unwritable cache: compute without the lock
             try:
-                value = self._read(key, path, fields, valid) if lock is not None else None  # computed meanwhile?
+                value = self._read(key, path, fields, valid) if held else None  # computed meanwhile?
                 if value is None:
                     value = compute()
                     self.computed += 1
@@ -101,7 +109,7 @@ class RunCache:
                 else:
                     self.reused += 1
             finally:
-                if lock is not None:
+                if held:
                     lock.release()
         else:
             self.reused += 1
@@ -114,23 +122,33 @@ class RunCache:
         except FileNotFoundError:
             return None
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-            return self._reject(key, f"unreadable ({type(err).__name__})")
+            why = f"unreadable ({type(err).__name__})"
+        else:
+            why = self._unusable(blob, fields, valid)
+        if why:
+            self._reject(key, why)
+            return None
+        return blob["value"]
+
+    @staticmethod
+    def _unusable(blob: object, fields: dict, valid: Callable[[dict], bool]) -> str:
+        """Why a read entry cannot be used ("" when it can)."""
         if not isinstance(blob, dict) or blob.get("schema") != SCHEMA:
-            return self._reject(key, f"schema {blob.get('schema') if isinstance(blob, dict) else None!r}, not {SCHEMA}")
+            return f"schema {blob.get('schema') if isinstance(blob, dict) else None!r}, not {SCHEMA}"
         value = blob.get("value")
         if blob.get("fields") != fields:
-            return self._reject(key, "key fields differ")
+            return "key fields differ"
         if not isinstance(value, dict) or blob.get("sha256") != _digest(fields, value):
-            return self._reject(key, "content does not match its digest")
+            return "content does not match its digest"
         try:
             ok = valid(value)
         except (KeyError, TypeError, ValueError):
             ok = False
-        return value if ok else self._reject(key, "missing or mistyped values")
+        return "" if ok else "missing or mistyped values"
 
     def _reject(self, key: str, why: str) -> None:
+        """Note why the entry at ``key`` is not used (the first reason), so the report can say it."""
         self.rejected.setdefault(key, why)
-        return None
 
     def _write(self, key: str, path: Path, fields: dict, value: dict) -> None:
         blob = {"schema": SCHEMA, "kind": self.kind, "fields": fields, "value": value, "sha256": _digest(fields, value)}

@@ -59,9 +59,16 @@ class StageCheck:
         return f"{self.check} under {where}: {self.metric} = {self.value:.4g}, needs {self.rule}"
 
     def to_dict(self) -> dict:
-        return {"check": self.check, "metric": self.metric, "value": self.value, "threshold": self.threshold,
-                "direction": self.direction, "passed": self.passed, "outcome": self.outcome,
-                "undecidable": self.undecidable}
+        return {
+            "check": self.check,
+            "metric": self.metric,
+            "value": self.value,
+            "threshold": self.threshold,
+            "direction": self.direction,
+            "passed": self.passed,
+            "outcome": self.outcome,
+            "undecidable": self.undecidable,
+        }
 
 
 class StageFailure(AssertionError):
@@ -82,7 +89,9 @@ def planning(value: float, same_top_min: float) -> StageCheck:
 
 def outcome(value: float, dsr_lower_min: float, n: int) -> StageCheck:
     """Stage 4 on ``n`` paired tasks: undecidable when even no flips at all leaves the interval's lower end too low."""
-    return StageCheck("task_outcome", "dSR_ci_low", value, dsr_lower_min, "above", _outcome_undecidable(n, dsr_lower_min))
+    return StageCheck(
+        "task_outcome", "dSR_ci_low", value, dsr_lower_min, "above", _outcome_undecidable(n, dsr_lower_min)
+    )
 
 
 MAX_TASKS = 100_000  # the search bound for "how many tasks would decide it"
@@ -108,9 +117,13 @@ def _outcome_undecidable(n: int, dsr_lower_min: float) -> str:
     if best > dsr_lower_min:
         return ""
     need = tasks_to_decide(dsr_lower_min)
-    more = f"at least {need} tasks decide it" if need else "no task count decides it (the lower end is below 0 at any n)"
-    return (f"with {n} tasks even no flips gives a 95% lower end of {best:+.2f}, not above {dsr_lower_min:g}: "
-            f"no outcome could pass; {more}")
+    more = (
+        f"at least {need} tasks decide it" if need else "no task count decides it (the lower end is below 0 at any n)"
+    )
+    return (
+        f"with {n} tasks even no flips gives a 95% lower end of {best:+.2f}, not above {dsr_lower_min:g}: "
+        f"no outcome could pass; {more}"
+    )
 
 
 def recovery(value: float, recovery_min: float) -> StageCheck:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -22,6 +23,10 @@ from .seeding import stable_seed
 from .sensing import SensingStream, Window
 from .tasks import Task, TaskSet
 from .wm import WorldModel
+
+if TYPE_CHECKING:
+    from .envs.manip_env import ManipEnv
+    from .envs.state import EnvState
 
 
 @dataclass
@@ -57,12 +62,19 @@ class Episode:
     def is_record(d: dict) -> bool:
         """Is ``d`` a whole ``to_dict()`` record with the right types (a cache entry is checked before it is used)?"""
         number = (int, float)
-        return (set(d) == {*RECORD, "plan_seconds", "exposure"} and isinstance(d["task"], str)
-                and isinstance(d["condition"], str) and isinstance(d["success"], bool)
-                and (d["success_step"] is None or type(d["success_step"]) is int)
-                and isinstance(d["terminal_error_mm"], number) and not isinstance(d["terminal_error_mm"], bool)
-                and type(d["steps"]) is int and type(d["plans"]) is int and isinstance(d["plan_seconds"], list)
-                and isinstance(d["exposure"], dict))
+        return (
+            set(d) == {*RECORD, "plan_seconds", "exposure"}
+            and isinstance(d["task"], str)
+            and isinstance(d["condition"], str)
+            and isinstance(d["success"], bool)
+            and (d["success_step"] is None or type(d["success_step"]) is int)
+            and isinstance(d["terminal_error_mm"], number)
+            and not isinstance(d["terminal_error_mm"], bool)
+            and type(d["steps"]) is int
+            and type(d["plans"]) is int
+            and isinstance(d["plan_seconds"], list)
+            and isinstance(d["exposure"], dict)
+        )
 
 
 RECORD = ("task", "condition", "success", "success_step", "terminal_error_mm", "steps", "plans")
@@ -76,10 +88,10 @@ def planning_seed(run_seed: int, task: Task, call: int) -> int:
 class Agent:
     """A world model, its planner and the goal encoding for one environment."""
 
-    def __init__(self, env, model: WorldModel, planner: CEMPlanner):  # noqa: ANN001 - envs.ManipEnv
+    def __init__(self, env: ManipEnv, model: WorldModel, planner: CEMPlanner) -> None:
         self.env, self.model, self.planner = env, model, planner
 
-    def render(self, state) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001 - EnvState
+    def render(self, state: EnvState) -> tuple[np.ndarray, np.ndarray]:
         """Frame and proprioception of a stored state."""
         frame = self.env.reset_to(state)
         return frame, self.env.proprio()
@@ -104,8 +116,9 @@ class Agent:
 
     def start(self, task: Task, condition: Condition | None, run_seed: int) -> tuple[SensingStream, list[np.ndarray]]:
         """The sensing stream filled with the re-rendered pre-roll, and the action log, at the task's start state."""
-        stream = SensingStream(condition, seed=run_seed, history=self.model.history, frameskip=self.model.frameskip,
-                               task_id=task.id)
+        stream = SensingStream(
+            condition, seed=run_seed, history=self.model.history, frameskip=self.model.frameskip, task_id=task.id
+        )
         rendered = [self.render(state) for state in task.preroll_states]  # the last is the start state
         stream.prefill(np.stack([f for f, _ in rendered]), np.stack([p for _, p in rendered]))
         return stream, [np.asarray(a, np.float32) for a in task.preroll_actions]
@@ -116,7 +129,9 @@ class Agent:
         window = stream.window()
         past = self.past_actions(window, log)
         seed = planning_seed(run_seed, task, 0)
-        return FirstCall(window, stream.clean_window(), past, self.planner.plan(self.context(window), past, goal, seed), seed)
+        return FirstCall(
+            window, stream.clean_window(), past, self.planner.plan(self.context(window), past, goal, seed), seed
+        )
 
     def run(self, task: Task, taskset: TaskSet, condition: Condition | None, run_seed: int) -> Episode:
         """Run ``task`` closed loop under ``condition`` (None = clean)."""
@@ -153,7 +168,8 @@ class Agent:
 
 def _evaluate_one(args: tuple) -> dict:
     """Worker: load the model once per process, run one task clean."""
-    from . import envs, tasks as tasks_mod
+    from . import envs
+    from . import tasks as tasks_mod
     from .planning import CEMSettings
     from .wm import load_model
 
@@ -163,8 +179,11 @@ def _evaluate_one(args: tuple) -> dict:
         torch.set_num_threads(1)
         env = envs.make(env_name)
         model = load_model(spec, env_name, checkpoint)
-        _WORKER.update(key=key, agent=Agent(env, model, CEMPlanner(model, CEMSettings(**settings))),
-                       taskset=tasks_mod.load(env_name))
+        _WORKER.update(
+            key=key,
+            agent=Agent(env, model, CEMPlanner(model, CEMSettings(**settings))),
+            taskset=tasks_mod.load(env_name),
+        )
     agent, taskset = _WORKER["agent"], _WORKER["taskset"]
     return agent.run(taskset.tasks[index], taskset, None, run_seed).to_dict()
 
@@ -197,23 +216,31 @@ def main(argv: list[str] | None = None) -> None:
     settings = tuple(sorted(PROFILES[args.profile].to_dict().items()))
     jobs = [(args.wm, args.env, args.checkpoint, settings, i, args.seed) for i in range(n)]
     results = []
-    with Progress(n, "tasks", f"clean {args.wm} on {args.env}") as bar, mp.get_context("spawn").Pool(args.workers) as pool:
+    with (
+        Progress(n, "tasks", f"clean {args.wm} on {args.env}") as bar,
+        mp.get_context("spawn").Pool(args.workers) as pool,
+    ):
         for res in pool.imap(_evaluate_one, [(a, b, c, dict(d), e, f) for a, b, c, d, e, f in jobs]):
             results.append(res)
             bar.update(1, extra=f"success {sum(r['success'] for r in results)}/{len(results)}")
     rate = sum(r["success"] for r in results) / n
     by_dir: dict[str, list[bool]] = {}
-    for task, r in zip(taskset.tasks, results):
+    for task, r in zip(taskset.tasks[:n], results, strict=True):
         by_dir.setdefault(task.direction, []).append(r["success"])
-    print(f"clean success {rate:.0%} ({sum(r['success'] for r in results)}/{n});",
-          ", ".join(f"{k} {sum(v)}/{len(v)}" for k, v in sorted(by_dir.items())),
-          f"; median plan {np.median([s for r in results for s in r['plan_seconds']]):.1f} s")
+    print(
+        f"clean success {rate:.0%} ({sum(r['success'] for r in results)}/{n});",
+        ", ".join(f"{k} {sum(v)}/{len(v)}" for k, v in sorted(by_dir.items())),
+        f"; median plan {np.median([s for r in results for s in r['plan_seconds']]):.1f} s",
+    )
     if args.out:
         from .atomic import write_text_atomic
 
-        command = "python -m pytest_wmrobust.closed_loop " + " ".join(argv if argv is not None else __import__("sys").argv[1:])
-        write_text_atomic(args.out, json.dumps({"settings": dict(settings), "command": command, "results": results},
-                                               indent=1))
+        command = "python -m pytest_wmrobust.closed_loop " + " ".join(
+            argv if argv is not None else __import__("sys").argv[1:]
+        )
+        write_text_atomic(
+            args.out, json.dumps({"settings": dict(settings), "command": command, "results": results}, indent=1)
+        )
 
 
 if __name__ == "__main__":

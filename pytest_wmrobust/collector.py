@@ -7,10 +7,18 @@ The controller alone prints the table and writes the report files.
 
 from __future__ import annotations
 
+from collections.abc import Generator
+from pathlib import Path
+from typing import TYPE_CHECKING
+
 import pytest
 
 from .run_state import RUN, RunState
 
+if TYPE_CHECKING:
+    from xdist.workermanage import WorkerController
+
+    from .gate import Comparison, Rule
 
 RUN_KINDS = ("clean", "degraded")  # the run cache's episode kinds, counted in the report
 
@@ -18,7 +26,7 @@ RUN_KINDS = ("clean", "degraded")  # the run cache's episode kinds, counted in t
 class Collector:
     """Registered as a plugin object in active runs only."""
 
-    def __init__(self, config: pytest.Config):
+    def __init__(self, config: pytest.Config) -> None:
         self.config = config
         self.state: RunState = config.stash[RUN.state]
         self.results: dict[str, dict] = {}
@@ -26,17 +34,21 @@ class Collector:
         self.frames: dict[str, dict] = {}  # condition key -> its worst task's first-call window (task, why, png)
         self.findings: dict[str, list[dict]] = {}  # fuzz failures, directional reversals, breaking points
         self.runs: dict[str, dict] = {}  # per model: digest, planner, d_step, ...
-        self.runs = {kind: {"computed": 0, "reused": 0, "rejected": 0} for kind in RUN_KINDS}
+        # per run-cache kind (clean, degraded): episodes computed, reused and rejected, over every process
+        self.episodes: dict[str, dict] = {kind: {"computed": 0, "reused": 0, "rejected": 0} for kind in RUN_KINDS}
         self._sent: set[str] = set()
         self.is_worker = hasattr(config, "workerinput")
-        self.comparisons: list = []
+        self.comparisons: list[Comparison] = []
         self.gate_error: str | None = None  # why the gate failed without (or before) comparing
         self.gate_notes: list[str] = []  # models and conditions on one side only
         self.interrupted = False
-        self.report_folder = None  # where the report went (``DIR.interrupted`` for a partial run beside a complete one)
+        # where the report went (``DIR.interrupted`` for a partial run beside a complete one)
+        self.report_folder: Path | None = None
 
     @pytest.hookimpl(wrapper=True)
-    def pytest_runtest_makereport(self, item: pytest.Item, call: pytest.CallInfo):  # noqa: ANN201
+    def pytest_runtest_makereport(
+        self, item: pytest.Item, call: pytest.CallInfo[None]
+    ) -> Generator[None, pytest.TestReport, pytest.TestReport]:
         report = yield
         if call.when != "call":
             return report
@@ -61,7 +73,7 @@ class Collector:
             payload["findings"] = findings
             payload["run"] = self.state.session.run_fields() | {"d_step": self.state.session.d_step}
         if payload:
-            report.wmrobust = payload
+            report.wmrobust = payload  # type: ignore[attr-defined]  # an extra report attribute: xdist forwards it
         return report
 
     def pytest_runtest_logreport(self, report: pytest.TestReport) -> None:
@@ -79,7 +91,7 @@ class Collector:
         if "run" in payload:
             self.runs[payload["run"]["model"]] = payload["run"]
 
-    def _run_gate(self) -> bool:
+    def _run_gate(self, baseline: dict, rules: list[Rule]) -> bool:
         """Compare with the baseline; True when the gate fails (a regression, or nothing comparable)."""
         from . import gate
         from .report import build_report
@@ -87,7 +99,6 @@ class Collector:
         if not self.results:
             self.gate_error = "release gate: this run measured no condition, so there is nothing to compare"
             return True
-        baseline, rules = self.state.gate
         current = build_report(self)
         differ = gate.mismatches(current, baseline)
         if differ and not self.state.settings.compare_force:
@@ -105,13 +116,13 @@ class Collector:
         """Workers hand over their cache counts; the controller gates, sets the exit status and writes the report."""
         counts = self._own_run_counts()
         if self.is_worker:
-            self.config.workeroutput["wmrobust_runs"] = counts
+            self.config.workeroutput["wmrobust_runs"] = counts  # type: ignore[attr-defined]  # xdist's, on workers
             return
         self._add_run_counts(counts)
         self.interrupted = exitstatus == pytest.ExitCode.INTERRUPTED
-        if self.state.gate is not None and not self.interrupted:
-            if self._run_gate() and session.exitstatus == pytest.ExitCode.OK:
-                session.exitstatus = pytest.ExitCode.TESTS_FAILED  # the gate's verdict, as syrupy sets its own
+        gate = None if self.interrupted else self.state.gate
+        if gate is not None and self._run_gate(*gate) and session.exitstatus == pytest.ExitCode.OK:
+            session.exitstatus = pytest.ExitCode.TESTS_FAILED  # the gate's verdict, as syrupy sets its own
         if self.state.settings.report is not None and self.has_results:
             from .report import build_report, write_reports
 
@@ -119,12 +130,12 @@ class Collector:
             self.report_folder = write_reports(build_report(self), self.state.settings.report, images)
 
     @pytest.hookimpl(optionalhook=True)
-    def pytest_testnodedown(self, node, error) -> None:  # noqa: ANN001 - xdist's WorkerController
+    def pytest_testnodedown(self, node: WorkerController, error: object) -> None:
         counts = getattr(node, "workeroutput", {}).get("wmrobust_runs")
         if counts:
             self._add_run_counts(counts)
 
-    def pytest_terminal_summary(self, terminalreporter) -> None:  # noqa: ANN001
+    def pytest_terminal_summary(self, terminalreporter: pytest.TerminalReporter) -> None:
         if self.is_worker:
             return
         if self.has_results:
@@ -137,11 +148,15 @@ class Collector:
 
             regressed = any(c.regressed for c in self.comparisons) or self.gate_error
             terminalreporter.write_sep("=", "wmrobust: release gate", red=bool(regressed), green=not regressed)
-            terminalreporter.write_line(self.gate_error or table(self.comparisons, self.state.settings.compare,
-                                                                 self.gate_notes))
+            terminalreporter.write_line(
+                self.gate_error or table(self.comparisons, str(self.state.settings.compare), self.gate_notes)
+            )
         if self.report_folder is not None and self.report_folder != self.state.settings.report:
-            terminalreporter.write_line(f"wmrobust: run interrupted; its partial report is in {self.report_folder} "
-                                        f"(the complete report in {self.state.settings.report} is kept)", yellow=True)
+            terminalreporter.write_line(
+                f"wmrobust: run interrupted; its partial report is in {self.report_folder} "
+                f"(the complete report in {self.state.settings.report} is kept)",
+                yellow=True,
+            )
 
     @property
     def run(self) -> dict:
@@ -167,4 +182,4 @@ class Collector:
     def _add_run_counts(self, counts: dict) -> None:
         for kind, numbers in counts.items():
             for key, value in numbers.items():
-                self.runs[kind][key] += value
+                self.episodes[kind][key] += value

@@ -19,15 +19,19 @@ import json
 import os
 import time
 import zipfile
-from dataclasses import dataclass
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .atomic import write_bytes_atomic, write_text_atomic
 from .progress import Progress
 from .seeding import stable_seed
+
+if TYPE_CHECKING:  # the envs import mujoco
+    from .envs.manip_env import ManipEnv
 
 FORMAT_VERSION = 1
 IMAGE_SIZE = 64
@@ -65,7 +69,9 @@ def read_episode(path: Path, sha256: str | None = None) -> Episode:
     except OSError as err:
         raise DataError(f"{path}: cannot read episode file ({err})") from None
     if sha256 is not None and hashlib.sha256(raw).hexdigest() != sha256:
-        raise DataError(f"{path}: sha256 differs from manifest.json (corrupted or replaced); delete it and rerun collect")
+        raise DataError(
+            f"{path}: sha256 differs from manifest.json (corrupted or replaced); delete it and rerun collect"
+        )
     try:
         with np.load(io.BytesIO(raw)) as npz:
             arrays = {k: npz[k] for k in (*FIELDS, "format_version")}
@@ -76,15 +82,17 @@ def read_episode(path: Path, sha256: str | None = None) -> Episode:
     ep = Episode(**{k: arrays[k] for k in FIELDS})
     t = len(ep.actions)
     if not (len(ep.frames) == len(ep.proprio) == len(ep.object) == t + 1) or ep.frames.dtype != np.uint8:
-        raise DataError(f"{path}: inconsistent lengths or dtypes (frames {ep.frames.shape} {ep.frames.dtype}, "
-                        f"actions {ep.actions.shape}, proprio {ep.proprio.shape})")
+        raise DataError(
+            f"{path}: inconsistent lengths or dtypes (frames {ep.frames.shape} {ep.frames.dtype}, "
+            f"actions {ep.actions.shape}, proprio {ep.proprio.shape})"
+        )
     return ep
 
 
 class Dataset:
     """A collected dataset folder: its manifest and verified episodes."""
 
-    def __init__(self, root: str | Path):
+    def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
         manifest = self.root / "manifest.json"
         if not manifest.exists():
@@ -94,7 +102,9 @@ class Dataset:
         except json.JSONDecodeError as err:
             raise DataError(f"{manifest}: not valid JSON ({err})") from None
         if self.manifest.get("format_version") != FORMAT_VERSION:
-            raise DataError(f"{manifest}: format version {self.manifest.get('format_version')}, expected {FORMAT_VERSION}")
+            raise DataError(
+                f"{manifest}: format version {self.manifest.get('format_version')}, expected {FORMAT_VERSION}"
+            )
         self.env = self.manifest["env"]
 
     @property
@@ -109,11 +119,11 @@ class Dataset:
     def split(self, val_fraction: float = 0.1) -> tuple[list[str], list[str]]:
         """A fixed train/validation split of episode names (every k-th episode validates)."""
         names = self.names
-        k = max(2, int(round(1 / val_fraction)))
+        k = max(2, round(1 / val_fraction))
         return [n for i, n in enumerate(names) if i % k], [n for i, n in enumerate(names) if not i % k]
 
 
-def run_motion(env, rng: np.random.Generator, noise: float, max_steps: int) -> Iterator[np.ndarray]:  # noqa: ANN001
+def run_motion(env: ManipEnv, rng: np.random.Generator, noise: float, max_steps: int) -> Iterator[np.ndarray]:
     """Yield the noisy oracle's actions for one motion toward the env's current target (caller steps the env)."""
     driver = env.oracle(noise_std=noise, rng=rng)
     for _ in range(max_steps):
@@ -122,7 +132,7 @@ def run_motion(env, rng: np.random.Generator, noise: float, max_steps: int) -> I
         yield driver.act()
 
 
-def oracle_actions(env, rng: np.random.Generator, noise: float, max_steps: int) -> Iterator[np.ndarray]:  # noqa: ANN001
+def oracle_actions(env: ManipEnv, rng: np.random.Generator, noise: float, max_steps: int) -> Iterator[np.ndarray]:
     """Two oracle motions from the env's current episode (drawer: there and back; cube: two moves).
 
     The caller steps the env with each yielded action; ``max_steps`` bounds both motions together.
@@ -133,12 +143,14 @@ def oracle_actions(env, rng: np.random.Generator, noise: float, max_steps: int) 
         yield from run_motion(env, rng, noise, max_steps // 2)
 
 
-def next_target(env, rng: np.random.Generator) -> np.ndarray:  # noqa: ANN001 - envs.ManipEnv
+def next_target(env: ManipEnv, rng: np.random.Generator) -> np.ndarray:
     """The second motion's target: the drawer's other end, or a fresh uniform cube target."""
     if env.name == "scene-drawer":
         from .envs.scene_drawer import DRAWER_CLOSED, DRAWER_OPEN
 
-        return np.array([DRAWER_CLOSED if float(env.object_position()[0]) < (DRAWER_OPEN + DRAWER_CLOSED) / 2 else DRAWER_OPEN])
+        return np.array(
+            [DRAWER_CLOSED if float(env.object_position()[0]) < (DRAWER_OPEN + DRAWER_CLOSED) / 2 else DRAWER_OPEN]
+        )
     low, high = env.ogbench_env._target_sampling_bounds
     xy = rng.uniform(low, high)
     return np.array([xy[0], xy[1], env.object_position()[2]])
@@ -164,15 +176,19 @@ def _collect_one(args: tuple[str, int, int, float, int]) -> tuple[str, bytes, in
     for action in oracle_actions(env, rng, noise, max_steps):
         record(env.step(action))
         actions.append(action)
-    ep = Episode(np.stack(frames), np.asarray(actions, np.float32), np.asarray(proprio, np.float32),
-                 np.asarray(objects, np.float32))
+    ep = Episode(
+        np.stack(frames),
+        np.asarray(actions, np.float32),
+        np.asarray(proprio, np.float32),
+        np.asarray(objects, np.float32),
+    )
     return f"episode_{index:05d}.npz", encode_episode(ep), len(frames), time.perf_counter() - start
 
 
-_ENV: dict = {}  # one environment per worker process, reused across its episodes
+_ENV: dict[str, ManipEnv] = {}  # one environment per worker process, reused across its episodes
 
 
-def _worker_env(name: str):  # noqa: ANN202 - returns an envs.ManipEnv, imported lazily
+def _worker_env(name: str) -> ManipEnv:
     if name not in _ENV:
         from . import envs
 
@@ -180,30 +196,45 @@ def _worker_env(name: str):  # noqa: ANN202 - returns an envs.ManipEnv, imported
     return _ENV[name]
 
 
-def collect(env: str, episodes: int, out: Path, seed: int = 0, noise: float = 0.1, workers: int | None = None,
-            max_steps: int = 300) -> Path:
+def collect(
+    env: str,
+    episodes: int,
+    out: Path,
+    seed: int = 0,
+    noise: float = 0.1,
+    workers: int | None = None,
+    max_steps: int = 300,
+) -> Path:
     """Collect ``episodes`` noisy oracle episodes into ``out`` (resumable; parallel over processes)."""
     import multiprocessing as mp
 
     out.mkdir(parents=True, exist_ok=True)
     manifest_path = out / "manifest.json"
     settings = {"env": env, "seed": seed, "noise": noise, "max_steps": max_steps, "image_size": IMAGE_SIZE}
-    manifest = {"format_version": FORMAT_VERSION, **settings, "episodes": {}}
+    manifest: dict[str, Any] = {"format_version": FORMAT_VERSION, **settings, "episodes": {}}
     if manifest_path.exists():
         old = json.loads(manifest_path.read_text())
         if {k: old.get(k) for k in settings} != settings:
-            raise DataError(f"{out}: collected with other settings {({k: old.get(k) for k in settings})}; use another folder")
+            raise DataError(
+                f"{out}: collected with other settings { ({k: old.get(k) for k in settings}) }; use another folder"
+            )
         manifest = old
-    done = {n for n, meta in manifest["episodes"].items() if (out / n).exists()
-            and hashlib.sha256((out / n).read_bytes()).hexdigest() == meta["sha256"]}
+    done = {
+        n
+        for n, meta in manifest["episodes"].items()
+        if (out / n).exists() and hashlib.sha256((out / n).read_bytes()).hexdigest() == meta["sha256"]
+    }
     manifest["episodes"] = {n: manifest["episodes"][n] for n in done}
     todo = [i for i in range(episodes) if f"episode_{i:05d}.npz" not in done]
     workers = workers or os.cpu_count() or 1
     per_episode = {"scene-drawer": 80, "cube": 250}.get(env, 150)  # frames, measured with the default settings
     frames_per_second = 45.0 * workers  # one process renders and steps ~45 frames/s on this project's machines
-    print(f"collect {env}: {len(todo)} episodes to go ({len(done)} already verified), {workers} processes; estimate "
-          f"~{len(todo) * per_episode} frames, ~{len(todo) * per_episode * 2e3 / 1e6:.0f} MB, "
-          f"~{len(todo) * per_episode / frames_per_second / 60:.0f} min", flush=True)
+    print(
+        f"collect {env}: {len(todo)} episodes to go ({len(done)} already verified), {workers} processes; estimate "
+        f"~{len(todo) * per_episode} frames, ~{len(todo) * per_episode * 2e3 / 1e6:.0f} MB, "
+        f"~{len(todo) * per_episode / frames_per_second / 60:.0f} min",
+        flush=True,
+    )
     frames_total = sum(m["frames"] for m in manifest["episodes"].values())
     start = time.perf_counter()
     ctx = mp.get_context("spawn")

@@ -53,8 +53,13 @@ def render_digests(taskset: tasks.TaskSet, render: str, picked: list[tasks.Task]
     try:
         with Progress(len(picked), "tasks", f"frames {taskset.env} ({render})") as bar:
             for task in picked:
-                out.append({"task": task.id, "start_frame_sha": tasks.frame_sha(env.reset_to(task.start_state)),
-                            "goal_frame_sha": tasks.frame_sha(env.reset_to(task.goal_state))})
+                out.append(
+                    {
+                        "task": task.id,
+                        "start_frame_sha": tasks.frame_sha(env.reset_to(task.start_state)),
+                        "goal_frame_sha": tasks.frame_sha(env.reset_to(task.goal_state)),
+                    }
+                )
                 bar.update(1)
     finally:
         env.close()
@@ -68,15 +73,22 @@ def build(env: str, render: str, n: int | None = None, out: Path | None = None, 
     taskset = tasks.load(env)
     out = out or sidecar_path(env, render)
     digests = render_digests(taskset, render, tasks.pick(taskset, n))
-    record = {"format_version": FORMAT_VERSION, "env": env, "render": render, "taskset_version": taskset.version,
-              "stack": stack.simulator(render), "command": command, "tasks": digests}
+    record = {
+        "format_version": FORMAT_VERSION,
+        "env": env,
+        "render": render,
+        "taskset_version": taskset.version,
+        "stack": stack.simulator(render),
+        "command": command,
+        "tasks": digests,
+    }
     write_text_atomic(out, json.dumps(record, indent=1) + "\n")
     print(f"frames {env} ({render}): {len(digests)} tasks of task set {taskset.version[:12]} -> {out}")
     return out
 
 
 def load(taskset: tasks.TaskSet, render: str, path: Path | None = None) -> FrameDigests:
-    """The ``render`` digests of ``taskset`` (default: its shipped sidecar); ``TaskSetError`` saying how to build them."""
+    """The ``render`` digests of ``taskset`` (default: its shipped sidecar); ``TaskSetError`` says how to build them."""
     path = path or sidecar_path(taskset.env, render)
     remedy = f"build them with {build_command(taskset.env, render)}"
     if not path.is_file():
@@ -89,7 +101,12 @@ def load(taskset: tasks.TaskSet, render: str, path: Path | None = None) -> Frame
         found = {k: record[k] for k in ("format_version", "env", "render", "taskset_version")}
     except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as err:
         raise tasks.TaskSetError(f"{path}: not a frame-digest file ({type(err).__name__}: {err}); {remedy}") from None
-    wanted = {"format_version": FORMAT_VERSION, "env": taskset.env, "render": render, "taskset_version": taskset.version}
+    wanted = {
+        "format_version": FORMAT_VERSION,
+        "env": taskset.env,
+        "render": render,
+        "taskset_version": taskset.version,
+    }
     differ = [f"{k} {found[k]!r} (wanted {wanted[k]!r})" for k in wanted if found[k] != wanted[k]]
     if differ:
         raise tasks.TaskSetError(f"{path}: digests of another task set or render: {'; '.join(differ)}; {remedy}")

@@ -11,8 +11,8 @@ evaluations per stage, shared between stages. Bisection assumes one crossing;
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import Callable
 
 from .checks import StageCheck
 from .severity import Severity
@@ -48,8 +48,10 @@ class Frontier:
             return f"holds over the whole range ({self.param} up to its most severe searched value)"
         if self.last_pass_value is None:
             return f"fails already at the identity ({self.param}={self.breaking_value})"
-        return (f"breaks at {self.param}={_fmt(self.breaking_value)} (last pass {_fmt(self.last_pass_value)}, "
-                f"+/-{_fmt(self.precision)}); paper setting {_fmt(self.reference_value)}")
+        return (
+            f"breaks at {self.param}={_fmt(self.breaking_value)} (last pass {_fmt(self.last_pass_value)}, "
+            f"+/-{_fmt(self.precision)}); paper setting {_fmt(self.reference_value)}"
+        )
 
     def to_dict(self) -> dict:
         return asdict(self) | {"beyond_reference": self.beyond_reference}
@@ -85,12 +87,17 @@ def search(severity: Severity, evaluate: Callable[[dict], Checks], steps: int = 
         metric, threshold = at(0.0)[stage].metric, at(0.0)[stage].threshold
         width = abs(severity.value(hi) - severity.value(lo))
         result[stage] = Frontier(
-            severity.condition, stage, metric, threshold, severity.param,
+            severity.condition,
+            stage,
+            metric,
+            threshold,
+            severity.param,
             breaking_value=None if holds_everywhere else severity.value(0.0 if fails_at_identity else hi),
             breaking_severity=None if holds_everywhere else (0.0 if fails_at_identity else hi),
             last_pass_value=None if fails_at_identity else severity.value(1.0 if holds_everywhere else lo),
             precision=0.0 if fails_at_identity or holds_everywhere else width / 2,
-            reference_value=severity.value(severity.reference), reference_severity=severity.reference,
+            reference_value=severity.value(severity.reference),
+            reference_severity=severity.reference,
             evaluations=0,
         )
     for stage, f in result.items():  # every stage sees every evaluated point, its own and the others'
@@ -99,9 +106,15 @@ def search(severity: Severity, evaluate: Callable[[dict], Checks], steps: int = 
 
 
 def _points(severity: Severity, seen: dict, stage: str) -> list[dict]:
-    rows = [{"value": v, "severity": severity.of({severity.param: v}), "metric": checks[stage].value,
-             "passed": checks[stage].passed}
-            for v, checks in seen.items()]
+    rows = [
+        {
+            "value": v,
+            "severity": severity.of({severity.param: v}),
+            "metric": checks[stage].value,
+            "passed": checks[stage].passed,
+        }
+        for v, checks in seen.items()
+    ]
     return sorted(rows, key=lambda r: r["severity"])
 
 
@@ -120,7 +133,7 @@ def figure(frontiers: dict[str, Frontier]) -> bytes:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(frontiers), figsize=(4.2 * len(frontiers), 3.2), squeeze=False)
-    for ax, f in zip(axes[0], frontiers.values()):
+    for ax, f in zip(axes[0], frontiers.values(), strict=True):
         xs = [p["value"] for p in f.points]
         ax.plot(xs, [p["metric"] for p in f.points], "-", color="0.6", zorder=1)
         for p in f.points:

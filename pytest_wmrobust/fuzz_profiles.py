@@ -38,7 +38,10 @@ def register(name: str, cache: Path) -> FuzzProfile:
 
     profile = PROFILES[name]
     settings.register_profile(
-        "wmrobust", max_examples=profile.examples, derandomize=profile.derandomize, deadline=None,
+        "wmrobust",
+        max_examples=profile.examples,
+        derandomize=profile.derandomize,
+        deadline=None,
         database=None if profile.derandomize else DirectoryBasedExampleDatabase(str(cache / "hypothesis")),
         # the fixtures hold the run (model, tasks, memoised evaluations), shared by every example on purpose;
         # a discarded candidate past the evaluation budget is not a badly written strategy

@@ -40,35 +40,51 @@ def gallery(env_name: str, task_index: int, seed: int = 0) -> np.ndarray:
         stream.prefill(frames)
         visual.append(_label(stream.window().frames[-1], name + (" (p=1)" if name == "transient_occlusion" else "")))
     rows = [np.concatenate(visual[:3], 1), np.concatenate(visual[3:], 1)]
-    for name in (None, *degradations.TEMPORAL):
-        stream = SensingStream(None if name is None else degradations.make(name), seed=seed, task_id=task.id)
+    for temporal_name in (None, *degradations.TEMPORAL):
+        stream = SensingStream(
+            None if temporal_name is None else degradations.make(temporal_name), seed=seed, task_id=task.id
+        )
         stream.prefill(frames)
         w = stream.window()
         small = [cv2.resize(f, (112, 112), interpolation=cv2.INTER_AREA) for f in w.frames]
-        tiles = [_label(f, f"t={i}" + ("*" if bad else "")) for f, i, bad in zip(small, w.indices, w.corrupted)]
-        strip = _label(np.concatenate(tiles, 1), name or "clean window")
+        marked = zip(small, w.indices, w.corrupted, strict=True)
+        tiles = [_label(f, f"t={i}" + ("*" if bad else "")) for f, i, bad in marked]
+        strip = _label(np.concatenate(tiles, 1), temporal_name or "clean window")
         rows.append(strip)
     width = max(r.shape[1] for r in rows[2:])
-    pad = lambda r: np.concatenate([r, np.full((r.shape[0], width - r.shape[1], 3), 255, np.uint8)], 1)  # noqa: E731
-    temporal = [pad(r) for r in rows[2:]]
-    pairs = [np.concatenate([temporal[i], temporal[i + 1]], 1) if i + 1 < len(temporal) else
-             np.concatenate([temporal[i], np.full_like(temporal[i], 255)], 1) for i in range(0, len(temporal), 2)]
+    temporal = [_pad_right(r, width) for r in rows[2:]]
+    pairs = [
+        np.concatenate([temporal[i], temporal[i + 1]], 1)
+        if i + 1 < len(temporal)
+        else np.concatenate([temporal[i], np.full_like(temporal[i], 255)], 1)
+        for i in range(0, len(temporal), 2)
+    ]
     full = max(rows[0].shape[1], pairs[0].shape[1])
-    widen = lambda r: np.concatenate([r, np.full((r.shape[0], full - r.shape[1], 3), 255, np.uint8)], 1)  # noqa: E731
-    return np.concatenate([widen(r) for r in rows[:2] + pairs], 0)
+    return np.concatenate([_pad_right(r, full) for r in rows[:2] + pairs], 0)
 
 
-def window_pair(clean: Window, seen: Window, title: str, size: int = 112) -> bytes:
-    """PNG of one first-call history window: clean sensing above, what the model saw below (``*``: corrupted entry)."""
+def _pad_right(row: np.ndarray, width: int) -> np.ndarray:
+    """``row`` (h, w, 3) widened to ``width`` with white on the right, so rows of tiles stack."""
+    return np.concatenate([row, np.full((row.shape[0], width - row.shape[1], 3), 255, np.uint8)], 1)
+
+
+def window_pair(clean: Window, seen: Window, title: str, note: str = "", size: int = 112) -> bytes:
+    """JPEG of one first-call history window: clean sensing above, what the model saw below (``*``: corrupted entry).
+
+    JPEG, not PNG: a quarter of the size for rendered scenes, and the picture is for looking at, not measuring.
+    """
 
     def strip(window: Window, label: str) -> np.ndarray:
         small = [cv2.resize(f, (size, size), interpolation=cv2.INTER_AREA) for f in window.frames]
-        tiles = [_label(f, f"t={i}" + ("*" if bad else "")) for f, i, bad in zip(small, window.indices, window.corrupted)]
+        marked = zip(small, window.indices, window.corrupted, strict=True)
+        tiles = [_label(f, f"t={i}" + ("*" if bad else "")) for f, i, bad in marked]
         return _label(np.concatenate(tiles, 1), label)
 
-    picture = _label(np.concatenate([strip(clean, "clean sensing"), strip(seen, "what the model saw")], 0), title)
-    ok, png = cv2.imencode(".png", picture[:, :, ::-1])
-    return png.tobytes()
+    picture = np.concatenate([strip(clean, "clean sensing"), strip(seen, "what the model saw")], 0)
+    for line in reversed([title, note] if note else [title]):
+        picture = _label(picture, line)
+    _, jpeg = cv2.imencode(".jpg", picture[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 85])
+    return jpeg.tobytes()
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -77,7 +93,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--task", type=int, default=0)
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
-    ok, png = cv2.imencode(".png", gallery(args.env, args.task)[:, :, ::-1])
+    _, png = cv2.imencode(".png", gallery(args.env, args.task)[:, :, ::-1])
     write_bytes_atomic(args.out, png.tobytes())
     print(f"wrote {args.out}")
 

@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 # metric -> (stage section in the report, key, direction in which it gets worse)
 METRICS: dict[str, tuple[str, str, str]] = {
@@ -55,15 +55,19 @@ def parse_rules(text: str) -> list[Rule]:
     for part in filter(None, (p.strip() for p in text.split(","))):
         metric, sep, value = part.partition("=")
         if not sep or metric.strip() not in METRICS:
-            raise GateError(f"--wm-compare-fail: bad rule {part!r}; write metric=LIMIT or metric=LIMIT% with metric one of "
-                            f"{', '.join(METRICS)}")
+            raise GateError(
+                f"--wm-compare-fail: bad rule {part!r}; write metric=LIMIT or metric=LIMIT% with metric one of "
+                f"{', '.join(METRICS)}"
+            )
         relative = value.strip().endswith("%")
         try:
             limit = float(value.strip().rstrip("%"))
         except ValueError:
             raise GateError(f"--wm-compare-fail: limit {value!r} of {metric.strip()} is not a number") from None
         if not math.isfinite(limit):
-            raise GateError(f"--wm-compare-fail: limit of {metric.strip()} must be a finite number >= 0, got {value.strip()}")
+            raise GateError(
+                f"--wm-compare-fail: limit of {metric.strip()} must be a finite number >= 0, got {value.strip()}"
+            )
         if limit < 0:
             raise GateError(f"--wm-compare-fail: limit of {metric.strip()} must be >= 0, got {limit:g}")
         rules.append(Rule(metric.strip(), limit, relative))
@@ -73,7 +77,7 @@ def parse_rules(text: str) -> list[Rule]:
 
 
 def load_baseline(path: Path) -> dict:
-    """The baseline report at ``path``, checked to hold every field the gate reads; ``GateError`` naming the first gap."""
+    """The baseline report at ``path``, checked to hold each field the gate reads; ``GateError`` names the first gap."""
     from .report import SCHEMA, SCHEMA_VERSION
 
     try:
@@ -83,8 +87,10 @@ def load_baseline(path: Path) -> dict:
     if not isinstance(report, dict):
         raise GateError(f"--wm-compare {path}: a report is a JSON object, this file holds a {type(report).__name__}")
     if report.get("schema") != SCHEMA or report.get("version") != SCHEMA_VERSION:
-        raise GateError(f"--wm-compare {path}: not a {SCHEMA} v{SCHEMA_VERSION} report "
-                        f"(schema {report.get('schema')!r}, version {report.get('version')!r})")
+        raise GateError(
+            f"--wm-compare {path}: not a {SCHEMA} v{SCHEMA_VERSION} report "
+            f"(schema {report.get('schema')!r}, version {report.get('version')!r})"
+        )
     for key in ("taskset", "conditions"):
         if not isinstance(report.get(key), dict):
             raise GateError(f"--wm-compare {path}: {key!r} must be an object, found {report.get(key)!r}")
@@ -94,8 +100,10 @@ def load_baseline(path: Path) -> dict:
             block = stages.get(section) if isinstance(stages, dict) else None
             value = block.get(key) if isinstance(block, dict) else None
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise GateError(f"--wm-compare {path}: conditions.{name}.stages.{section}.{key} ({metric}) must be a "
-                                f"number, found {value!r}")
+                raise GateError(
+                    f"--wm-compare {path}: conditions.{name}.stages.{section}.{key} ({metric}) must be a "
+                    f"number, found {value!r}"
+                )
     return report
 
 
@@ -105,8 +113,11 @@ def mismatches(current: dict, baseline: dict, short: Callable[[object], str] = r
     The one identity check: run before planning on what is known then (``preflight.baseline_identity``)
     and after it on the whole report.
     """
-    out = [f"{key}: baseline {short(baseline.get(key))}, this run {short(current.get(key))}" for key in IDENTITY
-           if current.get(key) != baseline.get(key)]
+    out = [
+        f"{key}: baseline {short(baseline.get(key))}, this run {short(current.get(key))}"
+        for key in IDENTITY
+        if current.get(key) != baseline.get(key)
+    ]
     for side, report in (("the baseline", baseline), ("this run", current)):
         if report.get("simulator_drift"):
             out.append(f"{side} ran with simulator drift ({report['simulator_drift'].get('summary', 'recorded')})")
@@ -116,8 +127,10 @@ def mismatches(current: dict, baseline: dict, short: Callable[[object], str] = r
 def one_sided(current: dict, baseline: dict) -> list[str]:
     """Models and conditions that only one of the two reports holds (not compared, but said)."""
     out = []
-    for label, items in (("model", lambda r: set((r.get("models") or {}).keys())),
-                         ("condition", lambda r: set(r["conditions"]))):
+    for label, items in (
+        ("model", lambda r: set((r.get("models") or {}).keys())),
+        ("condition", lambda r: set(r["conditions"])),
+    ):
         cur, base = items(current), items(baseline)
         if base - cur:
             out.append(f"{label}(s) only in the baseline: {', '.join(sorted(base - cur))}")
@@ -155,8 +168,11 @@ def compare(current: dict, baseline: dict, rules: list[Rule]) -> list[Comparison
             continue
         for rule in rules:
             section, key, _ = METRICS[rule.metric]
-            out.append(Comparison(condition, rule, _number(base["stages"][section].get(key)),
-                                  _number(res["stages"][section].get(key))))
+            out.append(
+                Comparison(
+                    condition, rule, _number(base["stages"][section].get(key)), _number(res["stages"][section].get(key))
+                )
+            )
     if not out:
         gaps = "; ".join(one_sided(current, baseline)) or "neither report holds a condition"
         raise GateError(f"release gate: nothing to compare ({gaps}); a gate that compares nothing cannot pass")
@@ -168,12 +184,22 @@ def _number(value: object) -> float:
     return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else math.nan
 
 
-def table(rows: list[Comparison], baseline_path: Path, notes: list[str] = ()) -> str:
+def table(rows: list[Comparison], baseline_path: Path | str, notes: Sequence[str] = ()) -> str:
     """The gate's verdict per condition and metric, then what was not compared, then the count."""
     from .report import text_table
 
-    body = [[r.condition, r.rule.metric, f"{r.baseline:.4g}", f"{r.current:.4g}", f"{r.worsening:+.4g}",
-             f"{r.rule.allowed(r.baseline):.4g}", "REGRESSED" if r.regressed else "ok"] for r in rows]
+    body = [
+        [
+            r.condition,
+            r.rule.metric,
+            f"{r.baseline:.4g}",
+            f"{r.current:.4g}",
+            f"{r.worsening:+.4g}",
+            f"{r.rule.allowed(r.baseline):.4g}",
+            "REGRESSED" if r.regressed else "ok",
+        ]
+        for r in rows
+    ]
     failed = sum(r.regressed for r in rows)
     summary = f"release gate against {baseline_path}: {failed} regression(s) in {len(rows)} comparisons"
     head = ["condition", "metric", "baseline", "this run", "worse by", "allowed", "verdict"]

@@ -18,19 +18,27 @@ import threading
 import time
 from collections.abc import Callable
 from multiprocessing.connection import Client, Connection, Listener
+from typing import TYPE_CHECKING
 
 import pytest
 
 from .progress import _duration
 
+if TYPE_CHECKING:
+    from xdist.workermanage import WorkerController
+
 ENV_KEY = "wmrobust_progress"  # workerinput key: (address, authkey hex)
 
 
 class Board:
-    """Counts unique finished episodes and writes a progress line at most every ``every`` of the total or condition."""
+    """Counts unique finished episodes and writes a progress line at most every ``every`` of the total or condition.
 
-    def __init__(self, total: int, write: Callable[[str], None], every: float = 0.05):
-        self.total, self.write, self.every = total, write, every
+    ``total`` assumes every condition runs on ``tasks`` tasks; a condition run on fewer (the cube suite's clean-solved
+    subset) corrects it when its first episode arrives.
+    """
+
+    def __init__(self, total: int, write: Callable[[str], None], every: float = 0.05, tasks: int | None = None) -> None:
+        self.total, self.write, self.every, self.tasks = total, write, every, tasks
         self.done: set[tuple] = set()
         self.fresh = 0  # episodes computed in this run (not read from the cache): what the rate is measured on
         self.per_condition: dict[str, list[int]] = {}  # condition key -> [done, of]
@@ -49,7 +57,12 @@ class Board:
             line = None
             if event["kind"] == "degraded":
                 key = f"{event['model']}/{event['condition']}"
-                counts = self.per_condition.setdefault(key, [0, int(event.get("of") or 0)])
+                if key not in self.per_condition:
+                    of = int(event.get("of") or 0)
+                    self.per_condition[key] = [0, of]
+                    if self.tasks is not None and 0 < of < self.tasks:
+                        self.total -= self.tasks - of
+                counts = self.per_condition[key]
                 counts[0] += 1
                 finished = counts[0] >= counts[1] > 0
                 if finished or len(self.done) - self._last_shown >= max(1, int(self.total * self.every)):
@@ -76,7 +89,7 @@ class Board:
 class Server:
     """The controller's end: accepts worker connections and feeds their events to ``board`` from reader threads."""
 
-    def __init__(self, board: Board):
+    def __init__(self, board: Board) -> None:
         self.board = board
         self.authkey = secrets.token_bytes(16)
         family = "AF_UNIX" if hasattr(os, "fork") else "AF_INET"
@@ -85,7 +98,7 @@ class Server:
         threading.Thread(target=self._accept, name="wmrobust-progress", daemon=True).start()
 
     @property
-    def address(self) -> tuple[object, str]:
+    def address(self) -> tuple[str | tuple[str, int], str]:
         """What a worker needs to connect: the listener's address and the shared key (hex)."""
         return self.listener.address, self.authkey.hex()
 
@@ -117,7 +130,8 @@ class Server:
 class Sender:
     """A worker's end: sends events to the controller; gives up quietly if the channel cannot be used."""
 
-    def __init__(self, address: tuple[object, str]):
+    def __init__(self, address: tuple[str | tuple[str, int] | list, str]) -> None:
+        """``address``: the controller's ``Server.address`` (a tuple may arrive as a list over execnet)."""
         self.address = address
         self.conn: Connection | None = None
         self.failed = False
@@ -128,7 +142,8 @@ class Sender:
         try:
             if self.conn is None:
                 where, key = self.address
-                self.conn = Client(tuple(where) if isinstance(where, list) else where, authkey=bytes.fromhex(key))
+                place = where if isinstance(where, str) else (str(where[0]), int(where[1]))
+                self.conn = Client(place, authkey=bytes.fromhex(key))
             self.conn.send(event)
         except (OSError, EOFError, ValueError):
             self.failed = True  # progress is best effort: the run goes on without it
@@ -137,9 +152,9 @@ class Sender:
 class LiveProgress:
     """The plugin part: a board on the reporting process, fed in-process or, under xdist, over the channel."""
 
-    def __init__(self, config, total: int):  # noqa: ANN001 - pytest.Config
+    def __init__(self, config: pytest.Config, total: int, tasks: int | None = None) -> None:
         self.config = config
-        self.board = Board(total, self._write)
+        self.board = Board(total, self._write, tasks=tasks)
         self.server: Server | None = None
 
     def _write(self, line: str) -> None:
@@ -155,7 +170,7 @@ class LiveProgress:
             reporter.write_line(line)
 
     @pytest.hookimpl(optionalhook=True)  # only xdist defines this hook
-    def pytest_configure_node(self, node) -> None:  # noqa: ANN001 - xdist's WorkerController
+    def pytest_configure_node(self, node: WorkerController) -> None:
         if self.server is None:
             self.server = Server(self.board)
         node.workerinput[ENV_KEY] = self.server.address

@@ -96,8 +96,10 @@ def _conditions(value: str) -> tuple[str, ...]:
     names = tuple(v.strip() for v in value.split(",") if v.strip())
     unknown = [n for n in names if n not in registry.CONDITIONS]
     if unknown or not names:
-        raise ValueError(f"unknown condition(s) {', '.join(map(repr, unknown)) or repr(value)}; "
-                         f"allowed: {', '.join(registry.CONDITIONS)}")
+        raise ValueError(
+            f"unknown condition(s) {', '.join(map(repr, unknown)) or repr(value)}; "
+            f"allowed: {', '.join(registry.CONDITIONS)}"
+        )
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise ValueError(f"{value!r} names {', '.join(twice)} more than once")
@@ -108,7 +110,9 @@ def _device(value: str) -> str:
     """``cpu``, ``cuda``, ``cuda:N``, ``cuda:*`` or ``mps``: checked for form here, for presence when the run starts."""
     kind, _, index = value.partition(":")
     if kind not in ("cpu", "cuda", "mps") or (index and not (index.isdigit() or (kind == "cuda" and index == "*"))):
-        raise ValueError(f"unknown device {value!r}; allowed: cpu, cuda, cuda:N, cuda:* (one GPU per xdist worker), mps")
+        raise ValueError(
+            f"unknown device {value!r}; allowed: cpu, cuda, cuda:N, cuda:* (one GPU per xdist worker), mps"
+        )
     return value
 
 
@@ -117,44 +121,127 @@ def _switch(value: str) -> bool:
 
 
 OPTIONS: tuple[Option, ...] = (
-    Option("--wm", "wm", "world model(s) to test: dinowm, lewm or package.module:factory, comma-separated to compare "
-           "several in one run (dinowm,lewm); activates the plugin",
-           _model, metavar="MODEL"),
+    Option(
+        "--wm",
+        "wm",
+        "world model(s) to test: dinowm, lewm or package.module:factory, comma-separated to compare "
+        "several in one run (dinowm,lewm); activates the plugin",
+        _model,
+        metavar="MODEL",
+    ),
     Option("--suite", "wm_suite", "robustness suite to run (a file in the shipped suites/)", _suite, metavar="NAME"),
-    Option("--wm-seed", "wm_seed", "run seed for every random draw (default 0)", _nonneg_int("seed"), default="0",
-           metavar="N"),
-    Option("--wm-env", "wm_env", "environment and task set: scene-drawer or cube (default: cube for --suite=cube, "
-           "scene-drawer otherwise)", _choice("env", registry.ENVS), metavar="ENV"),
-    Option("--wm-tasks", "wm_tasks", "use the first N tasks of the fixed task set, or the task numbers listed "
-           "(e.g. 3,7,28); default: all 50", _tasks, metavar="N|I,J"),
-    Option("--wm-conditions", "wm_conditions", "comma-separated conditions to run (default: all ten)", _conditions,
-           metavar="A,B"),
-    Option("--wm-profile", "wm_profile", "planner profile: paper (300x30, default), cpu (300x10) or smoke (plumbing only)",
-           _choice("planner profile", ("paper", "cpu", "smoke")), default="paper", metavar="NAME"),
-    Option("--wm-render", "wm_render", "how frames are rendered: fast (default; the shipped models and their data) or "
-           "ogbench (OGBench's default quality, what upstream models were trained on; ~20x slower per frame)",
-           _choice("render", registry.RENDERS), default="fast", metavar="NAME"),
+    Option(
+        "--wm-seed",
+        "wm_seed",
+        "run seed for every random draw (default 0)",
+        _nonneg_int("seed"),
+        default="0",
+        metavar="N",
+    ),
+    Option(
+        "--wm-env",
+        "wm_env",
+        "environment and task set: scene-drawer or cube (default: cube for --suite=cube, scene-drawer otherwise)",
+        _choice("env", registry.ENVS),
+        metavar="ENV",
+    ),
+    Option(
+        "--wm-tasks",
+        "wm_tasks",
+        "use the first N tasks of the fixed task set, or the task numbers listed (e.g. 3,7,28); default: all 50",
+        _tasks,
+        metavar="N|I,J",
+    ),
+    Option(
+        "--wm-conditions",
+        "wm_conditions",
+        "comma-separated conditions to run (default: all ten)",
+        _conditions,
+        metavar="A,B",
+    ),
+    Option(
+        "--wm-profile",
+        "wm_profile",
+        "planner profile: paper (300x30, default), cpu (300x10) or smoke (plumbing only)",
+        _choice("planner profile", ("paper", "cpu", "smoke")),
+        default="paper",
+        metavar="NAME",
+    ),
+    Option(
+        "--wm-render",
+        "wm_render",
+        "how frames are rendered: fast (default; the shipped models and their data) or "
+        "ogbench (OGBench's default quality, what upstream models were trained on; ~20x slower per frame)",
+        _choice("render", registry.RENDERS),
+        default="fast",
+        metavar="NAME",
+    ),
     Option("--wm-checkpoint", "wm_checkpoint", "weights to load instead of the shipped ones", str, metavar="PATH"),
-    Option("--wm-device", "wm_device", "torch device for the model (default cpu); cuda:* gives xdist worker gwN the "
-           "GPU N (mod the GPU count)", _device, default="cpu", metavar="DEV"),
-    Option("--wm-threads", "wm_threads", "torch threads per process (default 1; xdist workers each get their own)",
-           _positive_int("--wm-threads"), default="1", metavar="N"),
-    Option("--wm-fuzz-profile", "wm_fuzz_profile", "fuzzing effort: quick (CI: derandomized, 6 examples, 15 "
-           "evaluations per test, default) or thorough (200 examples, example database in the cache)",
-           _choice("fuzz profile", ("quick", "thorough")), default="quick", metavar="NAME"),
-    Option("--wm-frontier-steps", "wm_frontier_steps", "bisection steps of a breaking-point search: the point is found "
-           "to 2**-N of the searched range (default 5)", _positive_int("--wm-frontier-steps"), default="5", metavar="N"),
+    Option(
+        "--wm-device",
+        "wm_device",
+        "torch device for the model (default cpu); cuda:* gives xdist worker gwN the GPU N (mod the GPU count)",
+        _device,
+        default="cpu",
+        metavar="DEV",
+    ),
+    Option(
+        "--wm-threads",
+        "wm_threads",
+        "torch threads per process (default 1; xdist workers each get their own)",
+        _positive_int("--wm-threads"),
+        default="1",
+        metavar="N",
+    ),
+    Option(
+        "--wm-fuzz-profile",
+        "wm_fuzz_profile",
+        "fuzzing effort: quick (CI: derandomized, 6 examples, 15 "
+        "evaluations per test, default) or thorough (200 examples, example database in the cache)",
+        _choice("fuzz profile", ("quick", "thorough")),
+        default="quick",
+        metavar="NAME",
+    ),
+    Option(
+        "--wm-frontier-steps",
+        "wm_frontier_steps",
+        "bisection steps of a breaking-point search: the point is found to 2**-N of the searched range (default 5)",
+        _positive_int("--wm-frontier-steps"),
+        default="5",
+        metavar="N",
+    ),
     Option("--wm-report", "wm_report", "write report.json, report.md and report.html into DIR", str, metavar="DIR"),
-    Option("--wm-cache", "wm_cache", "cache folder for clean runs (default .wmrobust-cache in the rootdir)", str,
-           metavar="DIR"),
+    Option(
+        "--wm-cache",
+        "wm_cache",
+        "cache folder for clean runs (default .wmrobust-cache in the rootdir)",
+        str,
+        metavar="DIR",
+    ),
     Option("--wm-compare", "wm_compare", "release gate: compare with this baseline report.json", str, metavar="JSON"),
-    Option("--wm-compare-fail", "wm_compare_fail", "what counts as a regression, e.g. 'residual=0.05,sr_degraded=10%%' "
-           "(default residual=0.1,same_top_fraction=0.1,sr_degraded=0.1)", str, metavar="RULES"),
-    Option("--wm-compare-force", "wm_compare_force", "compare even when tasks, settings or the simulator stack differ "
-           "from the baseline's", _switch, switch=True),
-    Option("--wm-allow-drift", "wm_allow_drift", "run although this install renders the task set's start frames "
-           "differently from when it was built (recorded in the report, which the gate then refuses)", _switch,
-           switch=True),
+    Option(
+        "--wm-compare-fail",
+        "wm_compare_fail",
+        "what counts as a regression, e.g. 'residual=0.05,sr_degraded=10%%' "
+        "(default residual=0.1,same_top_fraction=0.1,sr_degraded=0.1)",
+        str,
+        metavar="RULES",
+    ),
+    Option(
+        "--wm-compare-force",
+        "wm_compare_force",
+        "compare even when tasks, settings or the simulator stack differ from the baseline's",
+        _switch,
+        switch=True,
+    ),
+    Option(
+        "--wm-allow-drift",
+        "wm_allow_drift",
+        "run although this install renders the task set's start frames "
+        "differently from when it was built (recorded in the report, which the gate then refuses)",
+        _switch,
+        switch=True,
+    ),
 )
 
 

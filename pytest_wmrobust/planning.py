@@ -62,7 +62,7 @@ class Plan:
 class CEMPlanner:
     """Cross-entropy-method planner for any :class:`~pytest_wmrobust.wm.WorldModel`."""
 
-    def __init__(self, model: WorldModel, settings: CEMSettings = CEMSettings()):
+    def __init__(self, model: WorldModel, settings: CEMSettings = CEMSettings()) -> None:
         self.model = model
         self.settings = settings
         self.block = model.frameskip * model.env_action_dim
@@ -71,8 +71,9 @@ class CEMPlanner:
         """The iteration-0 candidate set of the call seeded by ``seed`` (Stage 3 scores these)."""
         return self._initial(self._generator(seed))
 
-    def score(self, context: torch.Tensor, past_actions: torch.Tensor, goal: torch.Tensor,
-              candidates: torch.Tensor) -> torch.Tensor:
+    def score(
+        self, context: torch.Tensor, past_actions: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor
+    ) -> torch.Tensor:
         """Cost of each candidate sequence from ``context`` (1, T, L) to ``goal`` (1, 1, L) or (1, L).
 
         Candidates are drawn on the CPU (the same on every device) and moved to the model's device here.
@@ -87,12 +88,12 @@ class CEMPlanner:
         gen = self._generator(seed)
         first = cand = self._initial(gen)
         for it in range(s.iterations):
-            if it:
-                cand = torch.randn(s.samples, s.horizon, self.block, generator=gen) * sigma + mu
-                cand[0] = mu
             costs = self.score(context, past_actions, goal, cand)
             elite = torch.topk(costs, s.elites, largest=False).indices
             mu, sigma = cand[elite].mean(0), cand[elite].std(0)
+            if it + 1 < s.iterations:  # the next iteration's candidates, around this one's elites
+                cand = torch.randn(s.samples, s.horizon, self.block, generator=gen) * sigma + mu
+                cand[0] = mu
         return Plan(actions=mu.numpy().copy(), cost=float(costs[elite[0]]), candidates=first)
 
     @staticmethod

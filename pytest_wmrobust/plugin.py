@@ -8,10 +8,17 @@ load only in runs that name a world model, and only when a test needs them.
 from __future__ import annotations
 
 from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING
 
 import pytest
 
 from . import options
+
+if TYPE_CHECKING:  # annotations only: these load in active runs, never at start-up
+    from .gate import Rule
+    from .run_state import RunState
+    from .settings import RunSettings
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -34,22 +41,22 @@ def pytest_configure(config: pytest.Config) -> None:
         table = thresholds.load(Path(config.invocation_params.dir))
     except thresholds.ThresholdError as err:
         raise pytest.UsageError(str(err)) from None
-    gate = _gate(settings) if settings.compare is not None else None
+    gate = _gate(settings.compare, settings.compare_fail) if settings.compare is not None else None
     drift = _preflight(config, settings, gate)
     config.stash[SETTINGS] = settings
     config.stash[RUN.state] = state = RunState(settings, table, gate, drift)
-    _live_progress(config, state)
     config.pluginmanager.register(conditions, "wmrobust-conditions")
     config.pluginmanager.register(run, "wmrobust-run")
     config.pluginmanager.register(fuzz, "wmrobust-fuzz")
     config.pluginmanager.register(frontier, "wmrobust-frontier")
-    fuzz_profiles.register(settings.fuzz_profile, settings.cache)
+    fuzz_profiles.register(settings.fuzz_profile, settings.cache_dir)
+    _live_progress(config, state)  # after the fuzz profile: it imports the suite module
     config.pluginmanager.register(Collector(config), "wmrobust-collector")
     if settings.suite is not None:
         _collect_suite(config, settings.suite)
 
 
-def _live_progress(config: pytest.Config, state) -> None:  # noqa: ANN001 - RunState
+def _live_progress(config: pytest.Config, state: RunState) -> None:
     """Finished episodes go to a progress board on the reporting process: directly, or from xdist workers by channel."""
     from . import live
 
@@ -65,12 +72,12 @@ def _live_progress(config: pytest.Config, state) -> None:  # noqa: ANN001 - RunS
     suite = importlib.import_module(f"pytest_wmrobust.suites.{settings.suite}") if settings.suite else None
     conditions = settings.conditions or getattr(suite, "CONDITIONS", registry.CONDITIONS)
     n_tasks = len(tasks.pick(tasks.load(settings.env), settings.tasks))
-    progress = live.LiveProgress(config, len(settings.models) * n_tasks * (1 + len(conditions)))
+    progress = live.LiveProgress(config, len(settings.models) * n_tasks * (1 + len(conditions)), n_tasks)
     state.progress = progress.board.update
     config.pluginmanager.register(progress, "wmrobust-live")
 
 
-def _preflight(config: pytest.Config, settings, gate) -> dict | None:  # noqa: ANN001 - RunSettings, gate tuple
+def _preflight(config: pytest.Config, settings: RunSettings, gate: tuple[dict, list[Rule]] | None) -> dict | None:
     """Every start-up check, once, in the reporting process; returns the simulator drift record (or None)."""
     from . import preflight, stack, tasks
 
@@ -86,20 +93,21 @@ def _preflight(config: pytest.Config, settings, gate) -> dict | None:  # noqa: A
         run_tasks = tasks.pick(taskset, settings.tasks)
         drift = preflight.simulator(settings, taskset, run_tasks)
         if gate is not None:
-            preflight.baseline_identity(settings, taskset, stack.numerics(settings.device, render=settings.render),
-                                        gate[0])
+            preflight.baseline_identity(
+                settings, taskset, stack.numerics(settings.device, render=settings.render), gate[0]
+            )
     except (preflight.PreflightError, tasks.TaskSetError) as err:
         raise pytest.UsageError(str(err)) from None
     return drift
 
 
-def _gate(settings):  # noqa: ANN001, ANN202 - RunSettings -> (baseline report, rules)
+def _gate(compare: Path, compare_fail: str | None) -> tuple[dict, list[Rule]]:
     """Read the baseline and rules now, so a bad gate fails before an hour of planning, not after."""
     from . import gate
 
     try:
-        rules = gate.parse_rules(settings.compare_fail if settings.compare_fail is not None else gate.DEFAULT_RULES)
-        baseline = gate.load_baseline(settings.compare)
+        rules = gate.parse_rules(compare_fail if compare_fail is not None else gate.DEFAULT_RULES)
+        baseline = gate.load_baseline(compare)
     except gate.GateError as err:
         raise pytest.UsageError(str(err)) from None
     return baseline, rules
@@ -123,22 +131,22 @@ def _collect_suite(config: pytest.Config, suite: str) -> None:
 class _SuiteFiles:
     """Collects exactly the chosen suite file out of the suites folder (whose names are not test_*.py)."""
 
-    def __init__(self, path):  # noqa: ANN001 - pathlib.Path
+    def __init__(self, path: Path) -> None:
         self.path = path
 
-    def pytest_ignore_collect(self, collection_path):  # noqa: ANN001, ANN201
+    def pytest_ignore_collect(self, collection_path: Path) -> bool | None:
         if collection_path.parent == self.path.parent and collection_path.suffix == ".py":
             return collection_path != self.path
         return None
 
     @pytest.hookimpl(tryfirst=True)
-    def pytest_collect_directory(self, path, parent):  # noqa: ANN001, ANN201
+    def pytest_collect_directory(self, path: Path, parent: pytest.Collector) -> pytest.Dir | None:
         # a plain folder, not a Package: pytest would import its __init__.py as top-level ``suites``
         if path == self.path.parent:
             return pytest.Dir.from_parent(parent, path=path)
         return None
 
-    def pytest_collect_file(self, file_path, parent):  # noqa: ANN001, ANN201
+    def pytest_collect_file(self, file_path: Path, parent: pytest.Collector) -> pytest.Module | None:
         if file_path == self.path:
             return _SuiteModule.from_parent(parent, path=file_path)
         return None
@@ -151,7 +159,7 @@ class _SuiteModule(pytest.Module):
     a second module object for one file.
     """
 
-    def _getobj(self):  # noqa: ANN202 - the module
+    def _getobj(self) -> ModuleType:
         import importlib
 
         return importlib.import_module(f"pytest_wmrobust.suites.{self.path.stem}")

@@ -8,9 +8,12 @@ new evaluations one search may spend (shrinking included).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from . import degradations, stages
+
+if TYPE_CHECKING:
+    from .session import WmSession
 
 
 class BudgetExhausted(RuntimeError):
@@ -24,7 +27,7 @@ def _key(name: str, params: dict[str, Any], task: int) -> tuple:
 class Probe:
     """Memoised first-call stages of a :class:`~.session.WmSession`'s model and tasks."""
 
-    def __init__(self, session, budget: int | None = None):  # noqa: ANN001 - session.WmSession
+    def __init__(self, session: WmSession, budget: int | None = None) -> None:
         self.session, self.budget = session, budget
         self.evaluations = 0
         self._internal: dict[tuple, stages.InternalStages] = {}

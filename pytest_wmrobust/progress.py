@@ -17,7 +17,7 @@ def _duration(seconds: float) -> str:
 class Progress:
     """``with Progress(total, "episodes") as bar: bar.update(1, extra="...")`` redraws one line."""
 
-    def __init__(self, total: int, unit: str, label: str = "", stream: TextIO | None = None, done: int = 0):
+    def __init__(self, total: int, unit: str, label: str = "", stream: TextIO | None = None, done: int = 0) -> None:
         self.total, self.unit, self.label = total, unit, label
         self.stream = stream or sys.stderr
         self.done = self.start_done = done
@@ -44,7 +44,9 @@ class Progress:
         filled = int(20 * self.done / max(1, self.total))
         eta = _duration(left) if left != float("inf") else "?"
         text = f"{self.label} [{'#' * filled}{'.' * (20 - filled)}] {self.done}/{self.total} {self.unit}"
-        return f"{text}, {rate:.2f} {self.unit}/s, {_duration(elapsed)} elapsed, ETA {eta}" + (f", {extra}" if extra else "")
+        return f"{text}, {rate:.2f} {self.unit}/s, {_duration(elapsed)} elapsed, ETA {eta}" + (
+            f", {extra}" if extra else ""
+        )
 
     def _draw(self, extra: str) -> None:
         end = "\r" if self._interactive else "\n"

@@ -27,6 +27,8 @@ def restore_latest(window: Window, clean: Window) -> Window:
     frames[-1] = clean.frames[-1]
     proprio = None
     if window.proprio is not None:
+        if clean.proprio is None:
+            raise ValueError("the degraded window has proprioception but the clean one has none to restore from")
         proprio = window.proprio.copy()
         proprio[-1] = clean.proprio[-1]
     indices = (*window.indices[:-1], clean.indices[-1])
@@ -40,14 +42,23 @@ def counterfactual(agent: Agent, task: Task, condition: Condition, run_seed: int
     restored = restore_latest(degraded, clean)
     seed = planning_seed(run_seed, task, 0)
     past = agent.past_actions(clean, log)
-    plans = {name: agent.planner.plan(agent.context(w), past, goal, seed).actions
-             for name, w in (("degraded", degraded), ("restored", restored), ("clean", clean))}
+    plans = {
+        name: agent.planner.plan(agent.context(w), past, goal, seed).actions
+        for name, w in (("degraded", degraded), ("restored", restored), ("clean", clean))
+    }
     first = {k: float(np.linalg.norm(plans[k][0] - plans["clean"][0])) for k in ("degraded", "restored")}
     whole = {k: float(np.linalg.norm(plans[k] - plans["clean"])) for k in ("degraded", "restored")}
-    return {"task": task.id, "latest_corrupted": bool(degraded.corrupted[-1]), "corrupted": list(degraded.corrupted),
-            "counts": whole["degraded"] > 0, "first_degraded": first["degraded"], "first_restored": first["restored"],
-            "sequence_degraded": whole["degraded"], "sequence_restored": whole["restored"],
-            "toward_clean": whole["restored"] < whole["degraded"]}
+    return {
+        "task": task.id,
+        "latest_corrupted": bool(degraded.corrupted[-1]),
+        "corrupted": list(degraded.corrupted),
+        "counts": whole["degraded"] > 0,
+        "first_degraded": first["degraded"],
+        "first_restored": first["restored"],
+        "sequence_degraded": whole["degraded"],
+        "sequence_restored": whole["restored"],
+        "toward_clean": whole["restored"] < whole["degraded"],
+    }
 
 
 def summarise(pairs: list[dict]) -> dict:
@@ -55,11 +66,19 @@ def summarise(pairs: list[dict]) -> dict:
     counted = [p for p in pairs if p["counts"]]
 
     def decrease(key: str) -> float:
-        rel = [(p[f"{key}_degraded"] - p[f"{key}_restored"]) / p[f"{key}_degraded"] for p in counted
-               if p[f"{key}_degraded"] > 0]
+        rel = [
+            (p[f"{key}_degraded"] - p[f"{key}_restored"]) / p[f"{key}_degraded"]
+            for p in counted
+            if p[f"{key}_degraded"] > 0
+        ]
         return float(np.median(rel)) if rel else float("nan")
 
     toward = sum(p["toward_clean"] for p in counted)
-    return {"pairs": len(counted), "tasks": len(pairs), "toward_clean": toward,
-            "toward_clean_fraction": toward / len(counted) if counted else float("nan"),
-            "median_decrease_first_action": decrease("first"), "median_decrease_sequence": decrease("sequence")}
+    return {
+        "pairs": len(counted),
+        "tasks": len(pairs),
+        "toward_clean": toward,
+        "toward_clean_fraction": toward / len(counted) if counted else float("nan"),
+        "median_decrease_first_action": decrease("first"),
+        "median_decrease_sequence": decrease("sequence"),
+    }

@@ -18,8 +18,16 @@ ENVS: tuple[str, ...] = ("scene-drawer", "cube")
 RENDERS: tuple[str, ...] = ("fast", "ogbench")  # --wm-render; ``envs.RENDERS`` holds their settings (checked in tests)
 # The ten condition names, in Table 1 order (``degradations.CONDITIONS`` is checked against this in tests).
 CONDITIONS: tuple[str, ...] = (
-    "low_light", "overexposure", "motion_blur", "transient_occlusion", "water_drop",
-    "frame_loss", "substitution_prior", "substitution_current", "delay_5", "delay_10",
+    "low_light",
+    "overexposure",
+    "motion_blur",
+    "transient_occlusion",
+    "water_drop",
+    "frame_loss",
+    "substitution_prior",
+    "substitution_current",
+    "delay_5",
+    "delay_10",
 )
 
 _FACTORY = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")

@@ -4,11 +4,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import pytest
 
 from .settings import RunSettings
 from .thresholds import Thresholds
+
+if TYPE_CHECKING:  # the session imports torch and mujoco on first use; the plugin's start-up must not
+    from .gate import Rule
+    from .session import WmSession
 
 
 @dataclass
@@ -17,27 +22,27 @@ class RunState:
 
     settings: RunSettings
     thresholds: Thresholds
-    gate: tuple | None = None  # (baseline report, rules) when --wm-compare is given
+    gate: tuple[dict, list[Rule]] | None = None  # (baseline report, rules) when --wm-compare is given
     drift: dict | None = None  # start frames that render differently from the task set's digests (--wm-allow-drift)
 
-    sessions: dict = field(default_factory=dict)
+    sessions: dict[str, WmSession] = field(default_factory=dict)
     progress: Callable[[dict], None] | None = None  # where finished episodes are announced (``live``)
 
-    def session_for(self, model: str):  # noqa: ANN201 - session.WmSession (imports torch and mujoco on first use)
+    def session_for(self, model: str) -> WmSession:
         """The session of ``model`` (one of ``settings.models``), built on first use."""
         if model not in self.sessions:
             from .session import WmSession
 
-            self.sessions[model] = WmSession(self.settings, self.settings.cache, model, self.progress)
+            self.sessions[model] = WmSession(self.settings, self.settings.cache_dir, model, self.progress)
         return self.sessions[model]
 
     @property
-    def session(self):  # noqa: ANN201 - session.WmSession
+    def session(self) -> WmSession:
         """The primary model's session."""
         return self.session_for(self.settings.wm)
 
     def result_key(self, model: str, condition: str) -> str:
-        """How a condition's result is named in the report: ``condition``, or ``model/condition`` with several models."""
+        """A condition's result's name in the report: ``condition``, or ``model/condition`` with several models."""
         return condition if len(self.settings.models) == 1 else f"{model}/{condition}"
 
 

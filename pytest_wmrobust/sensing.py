@@ -16,7 +16,7 @@ import numpy as np
 from .degradations import Condition
 from .degradations.frames import check_frame
 from .degradations.temporal import TemporalCondition, TemporalEpisode
-from .degradations.visual import VisualCondition
+from .degradations.visual import VisualCondition, VisualEpisode
 from .seeding import stable_seed
 
 
@@ -33,7 +33,7 @@ class Window:
     @property
     def corrupted(self) -> tuple[bool, ...]:
         """Per entry: does it show another record than clean sensing would?"""
-        return tuple(i != c for i, c in zip(self.indices, self.clean_indices))
+        return tuple(i != c for i, c in zip(self.indices, self.clean_indices, strict=True))
 
 
 @dataclass
@@ -61,9 +61,13 @@ class Exposure:
     def to_dict(self) -> dict[str, object]:
         """JSON-ready summary (without the per-window ledger)."""
         return {
-            "kind": self.kind, "calls": self.calls, "calls_exposed": self.calls_exposed,
-            "calls_latest": self.calls_latest, "entries_corrupted": self.entries_corrupted,
-            "exposed": self.exposed, "latest_exposed": self.latest_exposed,
+            "kind": self.kind,
+            "calls": self.calls,
+            "calls_exposed": self.calls_exposed,
+            "calls_latest": self.calls_latest,
+            "entries_corrupted": self.entries_corrupted,
+            "exposed": self.exposed,
+            "latest_exposed": self.latest_exposed,
             "first_call_exposed": self.first_call_exposed,
         }
 
@@ -78,7 +82,7 @@ class SensingStream:
         history: int = 3,
         frameskip: int = 5,
         task_id: int | str = 0,
-    ):
+    ) -> None:
         if condition is not None and not isinstance(condition, Condition):
             raise ValueError(f"condition must be a Condition from degradations.make() or None, got {condition!r}")
         for label, value in (("history", history), ("frameskip", frameskip)):
@@ -91,7 +95,7 @@ class SensingStream:
         self.frameskip = frameskip
         name = condition.name if condition is not None else "clean"
         self.seed = stable_seed(int(seed), name, task_id)
-        self._visual = None
+        self._visual: VisualEpisode | None = None
         self._temporal: TemporalEpisode = TemporalEpisode(condition, self.seed)  # identity
         if isinstance(condition, TemporalCondition):
             self._temporal = condition.episode(self.seed)
@@ -128,7 +132,9 @@ class SensingStream:
         if len(frames) == 0:
             raise ValueError("prefill needs at least one frame (the start state's)")
         if proprio is not None and len(proprio) != len(frames):
-            raise ValueError(f"prefill: {len(frames)} frames but {len(proprio)} proprioception rows; give one row per frame")
+            raise ValueError(
+                f"prefill: {len(frames)} frames but {len(proprio)} proprioception rows; give one row per frame"
+            )
         for i, frame in enumerate(frames):
             self.push(frame, None if proprio is None else proprio[i])
         self.start = self.t

@@ -13,11 +13,22 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from . import stages
 from .settings import RunSettings
+
+if TYPE_CHECKING:
+    import torch
+
+    from .cache import RunCache
+    from .closed_loop import Agent
+    from .degradations import Condition
+    from .envs.manip_env import ManipEnv
+    from .probe import Probe
+    from .tasks import Task, TaskSet
 
 
 def worker_device(spec: str, worker: str | None, devices: int) -> str:
@@ -44,46 +55,57 @@ class ConditionResult:
     frames: dict = field(default_factory=dict)  # the worst task's first-call window as PNG (HTML only, not report.json)
 
     def to_dict(self) -> dict:
-        return {"condition": self.condition, "model": self.model, "clean_solved_only": self.clean_solved_only,
-                "tasks": len(self.per_task), "per_task": self.per_task, "stages": {"internal": self.stage123,
-                "outcome": self.stage4}, "exposure": self.exposure}
+        return {
+            "condition": self.condition,
+            "model": self.model,
+            "clean_solved_only": self.clean_solved_only,
+            "tasks": len(self.per_task),
+            "per_task": self.per_task,
+            "stages": {"internal": self.stage123, "outcome": self.stage4},
+            "exposure": self.exposure,
+        }
 
 
 class WmSession:
     """Lazily built run objects and memoised condition results."""
 
-    def __init__(self, settings: RunSettings, cache_dir: Path, model: str | None = None,
-                 progress: Callable[[dict], None] | None = None):
+    def __init__(
+        self,
+        settings: RunSettings,
+        cache_dir: Path,
+        model: str | None = None,
+        progress: Callable[[dict], None] | None = None,
+    ) -> None:
         self.settings = settings
         self.progress = progress  # told of each finished episode (``live``)
         self.model = model or settings.wm  # the --wm spec this session loads
         self.cache_dir = cache_dir
         self.results: dict[tuple[str, bool], ConditionResult] = {}
-        self._goals: dict[str, object] = {}
+        self._goals: dict[str, torch.Tensor] = {}
         self.frontiers: dict[str, dict] = {}
         self.recoveries: dict[str, dict] = {}
 
     @cached_property
-    def env(self):  # noqa: ANN201 - envs.ManipEnv
+    def env(self) -> ManipEnv:
         from . import envs
 
         return envs.make(self.settings.env, envs.RENDERS[self.settings.render])
 
     @cached_property
-    def taskset(self):  # noqa: ANN201 - tasks.TaskSet
+    def taskset(self) -> TaskSet:
         from . import tasks
 
         return tasks.load(self.settings.env)
 
     @cached_property
-    def tasks(self) -> list:
+    def tasks(self) -> list[Task]:
         """The run's tasks: all, the first N, or the numbered ones (``--wm-tasks``; in range: checked at start)."""
         from . import tasks
 
         return tasks.pick(self.taskset, self.settings.tasks)
 
     @cached_property
-    def agent(self):  # noqa: ANN201 - closed_loop.Agent
+    def agent(self) -> Agent:
         import torch
 
         from .closed_loop import Agent
@@ -98,13 +120,13 @@ class WmSession:
         return Agent(self.env, model, CEMPlanner(model, PROFILES[self.settings.profile]))
 
     @cached_property
-    def clean_cache(self):  # noqa: ANN201 - cache.RunCache
+    def clean_cache(self) -> RunCache:
         from .cache import RunCache
 
         return RunCache(self.cache_dir, "clean")
 
     @cached_property
-    def degraded_cache(self):  # noqa: ANN201 - cache.RunCache
+    def degraded_cache(self) -> RunCache:
         from .cache import RunCache
 
         return RunCache(self.cache_dir, "degraded")
@@ -116,9 +138,13 @@ class WmSession:
 
         fields = {k: self.run_fields()[k] for k in ("model_digest", "env", "taskset_version", "numerics")}
         entry = RunCache(self.cache_dir, "d_step").get(
-            fields, lambda: {"d_step": stages.step_scale(self.agent, self.taskset.tasks, self.agent.model.frameskip),
-                             "tasks": len(self.taskset)},
-            valid=lambda v: isinstance(v["d_step"], float) and v["d_step"] > 0 and v["tasks"] == len(self.taskset))
+            fields,
+            lambda: {
+                "d_step": stages.step_scale(self.agent, self.taskset.tasks, self.agent.model.frameskip),
+                "tasks": len(self.taskset),
+            },
+            valid=lambda v: isinstance(v["d_step"], float) and v["d_step"] > 0 and v["tasks"] == len(self.taskset),
+        )
         return entry["d_step"]
 
     @cached_property
@@ -131,19 +157,25 @@ class WmSession:
     def run_fields(self) -> dict:
         """What identifies this run's numbers (also the clean-cache key, with the task id)."""
         model = self.agent.model
-        return {"model": self.model, "model_digest": model.digest, "env": self.settings.env,
-                "taskset_version": self.taskset.version, "seed": self.settings.seed,
-                "planner": self.agent.planner.settings.to_dict(), "numerics": self.numerics,
-                "distance": getattr(model, "distance_doc", "the model's own distance() (its planner cost)")}
+        return {
+            "model": self.model,
+            "model_digest": model.digest,
+            "env": self.settings.env,
+            "taskset_version": self.taskset.version,
+            "seed": self.settings.seed,
+            "planner": self.agent.planner.settings.to_dict(),
+            "numerics": self.numerics,
+            "distance": getattr(model, "distance_doc", "the model's own distance() (its planner cost)"),
+        }
 
     @cached_property
-    def probe(self):  # noqa: ANN201 - probe.Probe
+    def probe(self) -> Probe:
         """First-call Stages 1-3 for any parameters, memoised (fuzzing and breaking points)."""
         from .probe import Probe
 
         return Probe(self)
 
-    def frontier(self, name: str, threshold) -> dict:  # noqa: ANN001 - threshold: key -> float
+    def frontier(self, name: str, threshold: Callable[[str], float]) -> dict:
         """Breaking points of condition ``name`` per internal stage, on the run's tasks (searched on first request)."""
         if name not in self.frontiers:
             from . import checks, frontier
@@ -152,8 +184,10 @@ class WmSession:
             probe = self.probe
             probe.allow(None)
             self.frontiers[name] = frontier.search(
-                SEVERITIES[name], lambda params: checks.internal(probe.aggregate(name, params), threshold),
-                self.settings.frontier_steps)
+                SEVERITIES[name],
+                lambda params: checks.internal(probe.aggregate(name, params), threshold),
+                self.settings.frontier_steps,
+            )
         return self.frontiers[name]
 
     def recovery(self, name: str) -> dict:
@@ -166,31 +200,44 @@ class WmSession:
             self.recoveries[name] = {"condition": name, "pairs": pairs, "summary": recovery.summarise(pairs)}
         return self.recoveries[name]
 
-    def goal(self, task):  # noqa: ANN001, ANN201 - tasks.Task -> torch.Tensor
+    def goal(self, task: Task) -> torch.Tensor:
         """The goal latent of ``task`` (always clean), encoded once per process."""
         if task.id not in self._goals:
             self._goals[task.id] = self.agent.goal(task)
         return self._goals[task.id]
 
-    def _clean_job(self, task) -> tuple:  # noqa: ANN001 - tasks.Task
+    def _clean_job(self, task: Task) -> tuple[dict, Callable[[], dict], Callable[[dict], bool]]:
         from .closed_loop import Episode
 
-        return (self.run_fields() | {"task": task.id},
-                lambda: self.agent.run(task, self.taskset, None, self.settings.seed).to_dict(), Episode.is_record)
+        return (
+            self.run_fields() | {"task": task.id},
+            lambda: self.agent.run(task, self.taskset, None, self.settings.seed).to_dict(),
+            Episode.is_record,
+        )
 
     @cached_property
-    def solved_tasks(self) -> list:
+    def solved_tasks(self) -> list[Task]:
         """The run's tasks this model solves under clean sensing (clean runs cached as for every condition)."""
         clean = self.clean_cache.get_all([self._clean_job(t) for t in self.tasks], self._announce("clean", self.tasks))
         return [t for t, ep in zip(self.tasks, clean, strict=True) if ep["success"]]
 
-    def _announce(self, kind: str, tasks: list, condition: str | None = None) -> Callable[[int, bool], None] | None:
+    def _announce(
+        self, kind: str, tasks: list[Task], condition: str | None = None
+    ) -> Callable[[int, bool], None] | None:
         """The ``done`` callback of a cache pass that tells ``progress`` of each finished episode."""
         if self.progress is None:
             return None
         progress = self.progress
-        return lambda i, computed: progress({"model": self.model, "kind": kind, "condition": condition,
-                                             "task": tasks[i].id, "of": len(tasks), "computed": computed})
+        return lambda i, computed: progress(
+            {
+                "model": self.model,
+                "kind": kind,
+                "condition": condition,
+                "task": tasks[i].id,
+                "of": len(tasks),
+                "computed": computed,
+            }
+        )
 
     def condition(self, name: str, clean_solved_only: bool = False) -> ConditionResult:
         """Stages 1-4 of condition ``name`` on every task, or on the clean-solved ones (gathered on first request)."""
@@ -203,11 +250,19 @@ class WmSession:
         result = ConditionResult(cond.to_dict(), self.model, clean_solved_only)
         tasks = self.solved_tasks if clean_solved_only else self.tasks
         if not tasks:
-            raise ValueError(f"{self.model} solves none of the {len(self.tasks)} {self.settings.env} tasks under clean "
-                             "sensing, so no task is left to degrade")
+            raise ValueError(
+                f"{self.model} solves none of the {len(self.tasks)} {self.settings.env} tasks under clean "
+                "sensing, so no task is left to degrade"
+            )
         cleans = self.clean_cache.get_all([self._clean_job(t) for t in tasks], self._announce("clean", tasks))
-        jobs = [(self.run_fields() | {"task": t.id, "condition": cond.to_dict()},
-                 lambda t=t: self._degraded_task(t, cond), _is_degraded_record) for t in tasks]
+        jobs = [
+            (
+                self.run_fields() | {"task": t.id, "condition": cond.to_dict()},
+                partial(self._degraded_task, t, cond),
+                _is_degraded_record,
+            )
+            for t in tasks
+        ]
         internal, clean_eps, deg_eps = [], [], []
         entries = self.degraded_cache.get_all(jobs, self._announce("degraded", tasks, name))
         for task, clean_record, entry in zip(tasks, cleans, entries, strict=True):
@@ -215,9 +270,16 @@ class WmSession:
             internal.append(stages.InternalStages(**entry["internal"]))
             clean_eps.append(clean)
             deg_eps.append(degraded)
-            result.per_task.append({"task": task.id, "direction": task.direction, **entry["internal"],
-                                    "first_window_clean": entry["first_window_clean"],
-                                    "clean": clean.to_dict(), "degraded": entry["degraded"]})
+            result.per_task.append(
+                {
+                    "task": task.id,
+                    "direction": task.direction,
+                    **entry["internal"],
+                    "first_window_clean": entry["first_window_clean"],
+                    "clean": clean.to_dict(),
+                    "degraded": entry["degraded"],
+                }
+            )
         result.stage123 = stages.aggregate_internal(internal)
         result.stage4 = stages.outcome(clean_eps, deg_eps)
         result.exposure = stages.exposure(clean_eps, deg_eps)
@@ -225,7 +287,7 @@ class WmSession:
         self.results[name, clean_solved_only] = result
         return result
 
-    def _worst_task_frames(self, tasks: list, result: ConditionResult, cond) -> dict:  # noqa: ANN001 - Condition
+    def _worst_task_frames(self, tasks: list[Task], result: ConditionResult, cond: Condition) -> dict:
         """The first-call window of the condition's worst task, clean beside degraded, as a PNG for the HTML report.
 
         Worst: the down-flip whose terminal error grew most, else the largest Stage 1 shift.
@@ -236,25 +298,31 @@ class WmSession:
         flips = [r for r in rows if r["clean"]["success"] and not r["degraded"]["success"]]
         if flips:
             row = max(flips, key=lambda r: r["degraded"]["terminal_error_mm"] - r["clean"]["terminal_error_mm"])
-            why = "down-flip with the largest terminal-error increase"
+            grew = row["degraded"]["terminal_error_mm"] - row["clean"]["terminal_error_mm"]
+            why = f"down-flip, terminal error {grew:+.0f} mm (the most)"
         else:
             row = max(rows, key=lambda r: r["d_repr"] if r["d_repr"] == r["d_repr"] else -1.0)
-            why = "largest Stage 1 shift"
+            why = f"no down-flip; largest Stage 1 shift ({row['d_repr']:.3g})"
         task = next(t for t in tasks if t.id == row["task"])
         stream, _ = self.agent.start(task, cond, self.settings.seed)
         seen = stream.window()  # the first planning call's window, as the run consumed it
-        title = f"{cond.name} on {task.id}: {why} (D_repr {row['d_repr']:.3g})"
-        return {"task": task.id, "why": why, "png": window_pair(stream.clean_window(), seen, title)}
+        picture = window_pair(stream.clean_window(), seen, f"{cond.name} on {task.id}", why)
+        return {"task": task.id, "why": why, "png": picture}
 
-    def _degraded_task(self, task, cond) -> dict:  # noqa: ANN001 - tasks.Task, degradations.Condition
+    def _degraded_task(self, task: Task, cond: Condition) -> dict:
         """One task under one condition: the closed-loop episode and Stages 1-3 of its first planning call."""
         import numpy as np
 
         degraded = self.agent.run(task, self.taskset, cond, self.settings.seed)
         call = degraded.first_call
+        if call is None:
+            raise ValueError(f"{task.id}: its budget of {self.taskset.budget} env steps left no planning call")
         internal = stages.internal_stages(self.agent, call, self.goal(task), self.d_step)
-        return {"internal": internal.to_dict(), "degraded": degraded.to_dict(),
-                "first_window_clean": bool(np.array_equal(call.window.frames, call.clean_window.frames))}
+        return {
+            "internal": internal.to_dict(),
+            "degraded": degraded.to_dict(),
+            "first_window_clean": bool(np.array_equal(call.window.frames, call.clean_window.frames)),
+        }
 
 
 def _is_degraded_record(value: dict) -> bool:
@@ -265,7 +333,15 @@ def _is_degraded_record(value: dict) -> bool:
 
     internal = value["internal"]
     types = {f.name: f.type for f in fields(stages.InternalStages)}
-    return (set(value) == {"internal", "degraded", "first_window_clean"} and isinstance(value["first_window_clean"], bool)
-            and Episode.is_record(value["degraded"]) and set(internal) == set(types)
-            and all(isinstance(internal[k], bool) if t == "bool" else
-                    (type(internal[k]) is int if t == "int" else isinstance(internal[k], float)) for k, t in types.items()))
+    return (
+        set(value) == {"internal", "degraded", "first_window_clean"}
+        and isinstance(value["first_window_clean"], bool)
+        and Episode.is_record(value["degraded"])
+        and set(internal) == set(types)
+        and all(
+            isinstance(internal[k], bool)
+            if t == "bool"
+            else (type(internal[k]) is int if t == "int" else isinstance(internal[k], float))
+            for k, t in types.items()
+        )
+    )

@@ -39,6 +39,13 @@ class RunSettings:
         if not self.models:
             object.__setattr__(self, "models", (self.wm,))
 
+    @property
+    def cache_dir(self) -> Path:
+        """The run cache's folder: always set in an active run (``from_config``), needed by every session."""
+        if self.cache is None:
+            raise ValueError("these run settings name no cache folder (RunSettings(cache=...); from_config sets it)")
+        return self.cache
+
     @classmethod
     def from_config(cls, config: pytest.Config) -> RunSettings | None:
         """The settings of an active run, ``None`` when ``--wm`` (or its ini twin) is not set."""
@@ -52,18 +59,31 @@ class RunSettings:
         here = Path(config.invocation_params.dir)  # like --junitxml, paths are relative to where pytest runs
         models = tuple(v["wm"].split(","))
         if len(models) > 1 and v["wm_checkpoint"] is not None:
-            raise pytest.UsageError(f"--wm-checkpoint names one model's weights; run --wm={v['wm']} without it, "
-                                    "or one model at a time")
+            raise pytest.UsageError(
+                f"--wm-checkpoint names one model's weights; run --wm={v['wm']} without it, or one model at a time"
+            )
         env = v["wm_env"] or ("cube" if v["suite"] == "cube" else "scene-drawer")
         return cls(
-            wm=models[0], models=models, suite=v["suite"], seed=v["wm_seed"], env=env, tasks=v["wm_tasks"],
-            conditions=v["wm_conditions"] or (), profile=v["wm_profile"], render=v["wm_render"],
-            checkpoint=v["wm_checkpoint"], device=v["wm_device"], threads=v["wm_threads"],
-            fuzz_profile=v["wm_fuzz_profile"], frontier_steps=v["wm_frontier_steps"],
+            wm=models[0],
+            models=models,
+            suite=v["suite"],
+            seed=v["wm_seed"],
+            env=env,
+            tasks=v["wm_tasks"],
+            conditions=v["wm_conditions"] or (),
+            profile=v["wm_profile"],
+            render=v["wm_render"],
+            checkpoint=v["wm_checkpoint"],
+            device=v["wm_device"],
+            threads=v["wm_threads"],
+            fuzz_profile=v["wm_fuzz_profile"],
+            frontier_steps=v["wm_frontier_steps"],
             report=None if v["wm_report"] is None else here / v["wm_report"],
             cache=here / v["wm_cache"] if v["wm_cache"] else Path(config.rootpath) / ".wmrobust-cache",
-            compare=None if v["wm_compare"] is None else here / v["wm_compare"], compare_fail=v["wm_compare_fail"],
-            compare_force=bool(v["wm_compare_force"]), allow_drift=bool(v["wm_allow_drift"]),
+            compare=None if v["wm_compare"] is None else here / v["wm_compare"],
+            compare_fail=v["wm_compare_fail"],
+            compare_force=bool(v["wm_compare_force"]),
+            allow_drift=bool(v["wm_allow_drift"]),
         )
 
 

@@ -34,7 +34,7 @@ class Severity:
         raw = self.mild + s * (self.severe - self.mild)
         if spec.odd:
             return int(2 * round((raw - 1) / 2) + 1)
-        return int(round(raw)) if spec.integer else float(raw)
+        return round(raw) if spec.integer else float(raw)
 
     def params(self, s: float) -> dict[str, Any]:
         """Every parameter this severity sets (the swept one and the pinned ones)."""
@@ -51,16 +51,19 @@ class Severity:
         return self.of({self.param: default})
 
 
-SEVERITIES: dict[str, Severity] = {s.condition: s for s in (
-    Severity("low_light", "gain", 1.0, 0.0),
-    Severity("overexposure", "factor", 1.0, 10.0),
-    Severity("motion_blur", "kernel", 1, 63, {"angle": 0.0}),
-    Severity("transient_occlusion", "size", 1, 224, {"p": 1.0}),  # p pinned to 1: every segment occluded
-    Severity("water_drop", "coverage", 0.0, 0.6),
-    Severity("frame_loss", "p", 0.0, 1.0),
-    Severity("substitution_prior", "p", 0.0, 1.0),
-    Severity("substitution_current", "p", 0.0, 1.0),
-    # delays up to the 30-step pre-roll: beyond it the first window can only repeat the oldest frame
-    Severity("delay_5", "steps", 0, 30),
-    Severity("delay_10", "steps", 0, 30),
-)}
+SEVERITIES: dict[str, Severity] = {
+    s.condition: s
+    for s in (
+        Severity("low_light", "gain", 1.0, 0.0),
+        Severity("overexposure", "factor", 1.0, 10.0),
+        Severity("motion_blur", "kernel", 1, 63, {"angle": 0.0}),
+        Severity("transient_occlusion", "size", 1, 224, {"p": 1.0}),  # p pinned to 1: every segment occluded
+        Severity("water_drop", "coverage", 0.0, 0.6),
+        Severity("frame_loss", "p", 0.0, 1.0),
+        Severity("substitution_prior", "p", 0.0, 1.0),
+        Severity("substitution_current", "p", 0.0, 1.0),
+        # delays up to the 30-step pre-roll: beyond it the first window can only repeat the oldest frame
+        Severity("delay_5", "steps", 0, 30),
+        Severity("delay_10", "steps", 0, 30),
+    )
+}

@@ -29,7 +29,7 @@ def _version(name: str) -> str | None:
 
 
 def simulator(render: str = "fast") -> dict:
-    """Versions of the simulator packages and the settings of ``render`` (a ``--wm-render`` name) frames are made with."""
+    """Versions of the simulator packages and the ``render`` settings (a ``--wm-render`` name) frames are made with."""
     from dataclasses import asdict
 
     from .envs.render_settings import by_name
@@ -39,8 +39,12 @@ def simulator(render: str = "fast") -> dict:
 
 def numerics(device: str = "cpu", precision: str = "fp32", render: str = "fast") -> dict:
     """The simulator record (of ``render``), the numeric packages, and how the model computes (precision, device)."""
-    return {"simulator": simulator(render), **{name: _version(name) for name in NUMERIC_PACKAGES},
-            "precision": precision, "device": device.split(":")[0]}
+    return {
+        "simulator": simulator(render),
+        **{name: _version(name) for name in NUMERIC_PACKAGES},
+        "precision": precision,
+        "device": device.split(":")[0],
+    }
 
 
 def describe(record: dict | None) -> str:

@@ -15,6 +15,7 @@ Stages 1-3 are measured at the task's start state on the first history window
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -22,15 +23,19 @@ import torch
 from .closed_loop import Agent, Episode, FirstCall
 from .stats import paired_outcomes
 
+if TYPE_CHECKING:
+    from .tasks import Task
+    from .wm import WorldModel
+
 LARGE_ERROR_MM = 40.0  # a terminal-error increase wider than one success tolerance
 
 
-def window_distance(model, a: torch.Tensor, b: torch.Tensor) -> float:  # noqa: ANN001
+def window_distance(model: WorldModel, a: torch.Tensor, b: torch.Tensor) -> float:
     """d between two encoded windows (1, T, L): the per-frame distance averaged over the window."""
     return float(model.distance(a, b).mean())
 
 
-def step_scale(agent: Agent, tasks, frameskip: int) -> float:  # noqa: ANN001 - tasks: list[Task]
+def step_scale(agent: Agent, tasks: list[Task], frameskip: int) -> float:
     """d_step: the median over tasks of the clean one-step change d(E(f_t), E(f_t+frameskip)) along pre-rolls."""
     per_task = []
     for task in tasks:
@@ -66,8 +71,11 @@ def internal_stages(agent: Agent, call: FirstCall, goal: torch.Tensor, d_step: f
     d_current = float(model.distance(clean_ctx[:, -1], deg_ctx[:, -1]).mean())
     a_star = torch.as_tensor(call.plan.actions)[None].to(clean_ctx.device)
     past = call.past_actions.to(clean_ctx.device)
-    d5 = float(model.distance(model.rollout(clean_ctx, past, a_star)[:, -1],
-                              model.rollout(deg_ctx, past, a_star)[:, -1]).mean())
+    d5 = float(
+        model.distance(
+            model.rollout(clean_ctx, past, a_star)[:, -1], model.rollout(deg_ctx, past, a_star)[:, -1]
+        ).mean()
+    )
     cand = call.plan.candidates
     clean_scores = planner.score(clean_ctx, call.past_actions, goal, cand)
     deg_scores = planner.score(deg_ctx, call.past_actions, goal, cand)
@@ -75,8 +83,15 @@ def internal_stages(agent: Agent, call: FirstCall, goal: torch.Tensor, d_step: f
     w = deg_scores[winner]
     ahead = (deg_scores < w) | ((deg_scores == w) & (torch.arange(len(cand)) < winner))
     rank = int(ahead.sum()) + 1
-    return InternalStages(d_context / d_step, d_current / d_step, d_context, d5,
-                          d5 / d_context if d_context > 0 else float("nan"), rank, rank == 1)
+    return InternalStages(
+        d_context / d_step,
+        d_current / d_step,
+        d_context,
+        d5,
+        d5 / d_context if d_context > 0 else float("nan"),
+        rank,
+        rank == 1,
+    )
 
 
 def aggregate_internal(per_task: list[InternalStages]) -> dict:
@@ -93,11 +108,16 @@ def aggregate_internal(per_task: list[InternalStages]) -> dict:
     if not residuals and per_task and all(s.d_context == 0 and s.d5 == 0 for s in per_task):
         residual = 0.0  # no context shifted anywhere: nothing entered, so nothing persisted (not "unmeasured")
     return {
-        "d_repr": mean("d_repr"), "d0_current": mean("d0_current"), "d_context": mean("d_context"), "d5": mean("d5"),
+        "d_repr": mean("d_repr"),
+        "d0_current": mean("d0_current"),
+        "d_context": mean("d_context"),
+        "d5": mean("d5"),
         "residual": residual,
         "residual_median": float(np.median(residuals)) if residuals else float("nan"),
-        "median_rank": float(np.median(ranks)), "worst_rank": int(ranks.max()),
-        "same_top": int(sum(s.same_top for s in per_task)), "same_top_fraction": float(np.mean([s.same_top for s in per_task])),
+        "median_rank": float(np.median(ranks)),
+        "worst_rank": int(ranks.max()),
+        "same_top": int(sum(s.same_top for s in per_task)),
+        "same_top_fraction": float(np.mean([s.same_top for s in per_task])),
         "n": len(per_task),
     }
 
@@ -105,7 +125,7 @@ def aggregate_internal(per_task: list[InternalStages]) -> dict:
 def outcome(clean: list[Episode], degraded: list[Episode]) -> dict:
     """Stage 4 over paired episodes: success rates, dSR with Tango's interval, flips, terminal errors."""
     paired = paired_outcomes([e.success for e in clean], [e.success for e in degraded])
-    increase = np.array([d.terminal_error_mm - c.terminal_error_mm for c, d in zip(clean, degraded)])
+    increase = np.array([d.terminal_error_mm - c.terminal_error_mm for c, d in zip(clean, degraded, strict=True)])
     clean_ok = np.array([c.success for c in clean])
     return paired.to_dict() | {
         "terminal_error_mm_clean": float(np.median([e.terminal_error_mm for e in clean])),
@@ -120,13 +140,19 @@ def exposure(clean: list[Episode], degraded: list[Episode]) -> dict:
     exp = [e.exposure for e in degraded]
     subset = [i for i, e in enumerate(exp) if e.get("exposed")]
     return {
-        "kind": exp[0].get("kind", "") if exp else "", "n": len(exp),
-        "tasks_exposed": len(subset), "tasks_latest_exposed": sum(bool(e.get("latest_exposed")) for e in exp),
+        "kind": exp[0].get("kind", "") if exp else "",
+        "n": len(exp),
+        "tasks_exposed": len(subset),
+        "tasks_latest_exposed": sum(bool(e.get("latest_exposed")) for e in exp),
         "tasks_first_call_exposed": sum(bool(e.get("first_call_exposed")) for e in exp),
-        "calls": sum(e.get("calls", 0) for e in exp), "calls_exposed": sum(e.get("calls_exposed", 0) for e in exp),
+        "calls": sum(e.get("calls", 0) for e in exp),
+        "calls_exposed": sum(e.get("calls_exposed", 0) for e in exp),
         "calls_latest": sum(e.get("calls_latest", 0) for e in exp),
-        "exposed_subset": {"n": len(subset), "clean_successes": sum(clean[i].success for i in subset),
-                           "degraded_successes": sum(degraded[i].success for i in subset)},
+        "exposed_subset": {
+            "n": len(subset),
+            "clean_successes": sum(clean[i].success for i in subset),
+            "degraded_successes": sum(degraded[i].success for i in subset),
+        },
     }
 
 
@@ -138,9 +164,18 @@ def transitions(conditions: dict[str, dict], family_of: dict[str, str]) -> dict:
     """
     out: dict[str, dict] = {}
     for name, res in conditions.items():
-        fam = out.setdefault(family_of[name], {"conditions": [], "pairs": 0, "clean_successes": 0, "down_flips": 0,
-                                               "up_flips": 0, "large_error_increases_among_clean_successes": 0,
-                                               "down_flips_with_large_error": 0})
+        fam = out.setdefault(
+            family_of[name],
+            {
+                "conditions": [],
+                "pairs": 0,
+                "clean_successes": 0,
+                "down_flips": 0,
+                "up_flips": 0,
+                "large_error_increases_among_clean_successes": 0,
+                "down_flips_with_large_error": 0,
+            },
+        )
         fam["conditions"].append(name)
         for row in res["per_task"]:
             c, d = row["clean"], row["degraded"]
@@ -153,8 +188,10 @@ def transitions(conditions: dict[str, dict], family_of: dict[str, str]) -> dict:
             fam["large_error_increases_among_clean_successes"] += large
             fam["down_flips_with_large_error"] += down and large
             if name == "transient_occlusion":
-                occ = fam.setdefault("transient_occlusion", {"down_flips_first_plan_clean": 0,
-                                                             "down_flips_first_plan_occluded": 0, "first_plan_clean": 0})
+                occ = fam.setdefault(
+                    "transient_occlusion",
+                    {"down_flips_first_plan_clean": 0, "down_flips_first_plan_occluded": 0, "first_plan_clean": 0},
+                )
                 occ["first_plan_clean"] += row.get("first_window_clean", False)
                 if down:
                     key = "first_plan_clean" if row.get("first_window_clean") else "first_plan_occluded"

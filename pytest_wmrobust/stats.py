@@ -59,14 +59,9 @@ def _check_count(name: str, value: object) -> int:
 def _check_confidence(confidence: object) -> float:
     """Return ``confidence`` as a float, or raise if it is not a number in (0, 1)."""
     if isinstance(confidence, (bool, np.bool_)) or not isinstance(confidence, numbers.Real):
-        raise ValueError(
-            "confidence must be a real number in the open interval (0, 1), "
-            f"got {_shown(confidence)}"
-        )
+        raise ValueError(f"confidence must be a real number in the open interval (0, 1), got {_shown(confidence)}")
     if not 0.0 < float(confidence) < 1.0:
-        raise ValueError(
-            f"confidence must be in the open interval (0, 1), got {_shown(confidence)}"
-        )
+        raise ValueError(f"confidence must be in the open interval (0, 1), got {_shown(confidence)}")
     return float(confidence)
 
 
@@ -77,10 +72,7 @@ def _score_variance(n10: int, n01: int, n: int, d: float) -> float:
     c = -n01 * d * (1.0 - d)
     root_disc = math.sqrt(max(b * b - 4.0 * a * c, 0.0))
     # Larger root of a q^2 + b q + c = 0, in the form that avoids cancellation.
-    if b <= 0.0:
-        q = (-b + root_disc) / (2.0 * a)
-    else:
-        q = (-2.0 * c) / (b + root_disc)
+    q = (-b + root_disc) / (2.0 * a) if b <= 0.0 else -2.0 * c / (b + root_disc)
     return max(2.0 * q + d * (1.0 - d), 0.0)
 
 
@@ -160,14 +152,9 @@ def _as_outcomes(name: str, values: object) -> list[bool]:
     """Validate a 1-D sequence of booleans or 0/1 integers and return it as bools."""
     if isinstance(values, np.ndarray):
         if values.ndim != 1:
-            raise ValueError(
-                f"{name} must be one-dimensional, got an array of shape {values.shape}"
-            )
+            raise ValueError(f"{name} must be one-dimensional, got an array of shape {values.shape}")
     elif not isinstance(values, Sequence) or isinstance(values, (str, bytes)):
-        raise ValueError(
-            f"{name} must be a list, tuple or numpy array of booleans or 0/1, "
-            f"got {type(values).__name__}"
-        )
+        raise ValueError(f"{name} must be a list, tuple or numpy array of booleans or 0/1, got {type(values).__name__}")
     out = []
     for i, v in enumerate(values):
         if isinstance(v, (bool, np.bool_)):
@@ -192,18 +179,15 @@ def paired_outcomes(
     c = _as_outcomes("clean", clean)
     d = _as_outcomes("degraded", degraded)
     if len(c) != len(d):
-        raise ValueError(
-            f"clean and degraded must have equal length (one outcome per task), "
-            f"got {len(c)} and {len(d)}"
-        )
+        raise ValueError(f"clean and degraded must have equal length (one outcome per task), got {len(c)} and {len(d)}")
     if not c:
         raise ValueError("clean and degraded are empty; at least one paired outcome is needed")
 
     from scipy.stats import binom, chi2
 
     n = len(c)
-    down = sum(1 for ci, di in zip(c, d) if ci and not di)
-    up = sum(1 for ci, di in zip(c, d) if di and not ci)
+    down = sum(1 for ci, di in zip(c, d, strict=True) if ci and not di)
+    up = sum(1 for ci, di in zip(c, d, strict=True) if di and not ci)
     discordant = down + up
     if discordant:
         # Two-sided exact test of down ~ Binomial(discordant, 1/2): twice the smaller tail.

@@ -27,7 +27,9 @@ GRID = 1000  # resolution of real parameters: 1/1000 of their range
 def parameter(spec: Param) -> st.SearchStrategy[Any]:
     """Values valid for one parameter specification, shrinking toward ``spec.neutral``."""
     if spec.odd:
-        return _toward(int(spec.neutral) // 2, int(spec.low) // 2, int(spec.high) // 2, st.integers).map(lambda k: 2 * k + 1)
+        return _toward(int(spec.neutral) // 2, int(spec.low) // 2, int(spec.high) // 2, st.integers).map(
+            lambda k: 2 * k + 1
+        )
     if spec.integer:
         return _toward(int(spec.neutral), int(spec.low), int(spec.high), st.integers)
     return _toward(float(spec.neutral), float(spec.low), float(spec.high), _grid)
@@ -43,8 +45,11 @@ def _toward(neutral: Any, low: Any, high: Any, between: Any) -> st.SearchStrateg
     """Values in [low, high] drawn as a distance from ``neutral`` (Hypothesis shrinks distances toward 0)."""
     up = between(0, high - neutral).map(lambda d: min(high, neutral + d))
     down = between(0, neutral - low).map(lambda d: max(low, neutral - d))
-    return st.one_of(*[s for s, room in ((up, high > neutral), (down, neutral > low)) if room]) \
-        if high > low else st.just(neutral)
+    return (
+        st.one_of(*[s for s, room in ((up, high > neutral), (down, neutral > low)) if room])
+        if high > low
+        else st.just(neutral)
+    )
 
 
 def params(name: str, history: int = 3, **fixed: Any) -> st.SearchStrategy[dict[str, Any]]:

@@ -23,6 +23,7 @@ import sys
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,9 +32,15 @@ from .atomic import write_bytes_atomic
 from .progress import Progress
 from .seeding import stable_seed
 
+if TYPE_CHECKING:  # the envs import mujoco
+    from .envs.manip_env import ManipEnv
+    from .envs.state import EnvState
+
 FORMAT_VERSION = 1
 ENVS = ("scene-drawer", "cube")
-MAX_DRAWS = 50  # oracle episodes drawn per task before the build gives up (the shipped sets drew 96 and 50 for 50 tasks)
+MAX_DRAWS = (
+    50  # oracle episodes drawn per task before the build gives up (the shipped sets drew 96 and 50 for 50 tasks)
+)
 
 
 class TaskSetError(ValueError):
@@ -46,16 +53,16 @@ class Task:
 
     index: int
     id: str
-    preroll_states: list  # preroll + 1 states; the last is the start
+    preroll_states: list[EnvState]  # preroll + 1 states; the last is the start
     preroll_actions: np.ndarray  # (preroll, 5)
-    goal_state: object
+    goal_state: EnvState
     oracle_actions: np.ndarray  # (goal_offset, 5) from start to goal
     start_frame_sha: str
     goal_frame_sha: str
     direction: str  # scene-drawer: "open" or "close"; cube: "move"
 
     @property
-    def start_state(self):  # noqa: ANN201 - EnvState
+    def start_state(self) -> EnvState:
         return self.preroll_states[-1]
 
 
@@ -116,10 +123,21 @@ def load(env_or_path: str | Path) -> TaskSet:
     pre = EnvState.unstack(arrays, "preroll_")
     goals = EnvState.unstack(arrays, "goal_")
     if len(pre) != n * (p + 1) or len(goals) != n:
-        raise TaskSetError(f"{path}: holds {len(goals)} goals and {len(pre)} pre-roll states, meta says n={n}, preroll={p}")
+        raise TaskSetError(
+            f"{path}: holds {len(goals)} goals and {len(pre)} pre-roll states, meta says n={n}, preroll={p}"
+        )
     tasks = [
-        Task(i, f"{meta['env']}-{i:03d}", pre[i * (p + 1) : (i + 1) * (p + 1)], arrays["preroll_actions"][i], goals[i],
-             arrays["oracle_actions"][i], str(arrays["start_sha"][i]), str(arrays["goal_sha"][i]), str(arrays["direction"][i]))
+        Task(
+            i,
+            f"{meta['env']}-{i:03d}",
+            pre[i * (p + 1) : (i + 1) * (p + 1)],
+            arrays["preroll_actions"][i],
+            goals[i],
+            arrays["oracle_actions"][i],
+            str(arrays["start_sha"][i]),
+            str(arrays["goal_sha"][i]),
+            str(arrays["direction"][i]),
+        )
         for i in range(n)
     ]
     return TaskSet(meta["env"], tasks, meta, hashlib.sha256(raw).hexdigest())
@@ -132,7 +150,9 @@ def pick(taskset: TaskSet, choice: int | tuple[int, ...] | None) -> list[Task]:
     return taskset.tasks[: choice or len(taskset)]
 
 
-def _trajectory(env, rng: np.random.Generator, noise: float, max_steps: int):  # noqa: ANN001, ANN202
+def _trajectory(
+    env: ManipEnv, rng: np.random.Generator, noise: float, max_steps: int
+) -> tuple[list[EnvState], np.ndarray]:
     """States and actions of one seeded two-motion oracle episode (as the training data's, other seeds)."""
     from .data import oracle_actions
 
@@ -152,8 +172,18 @@ def _direction(env_name: str, start: np.ndarray, goal: np.ndarray) -> str:
     return "open" if goal[0] < start[0] else "close"
 
 
-def build(env_name: str, n: int, seed: int = 0, preroll: int = 30, goal_offset: int = 20, budget: int = 50,
-          tolerance: float = 0.04, noise: float = 0.1, out: Path | None = None, command: str = "") -> Path:
+def build(
+    env_name: str,
+    n: int,
+    seed: int = 0,
+    preroll: int = 30,
+    goal_offset: int = 20,
+    budget: int = 50,
+    tolerance: float = 0.04,
+    noise: float = 0.1,
+    out: Path | None = None,
+    command: str = "",
+) -> Path:
     """Build and write the task set of ``env_name`` (``n`` tasks, half opening and half closing for the drawer)."""
     from . import envs
 
@@ -169,15 +199,20 @@ def build(env_name: str, n: int, seed: int = 0, preroll: int = 30, goal_offset: 
                 rng = np.random.default_rng(stable_seed(seed, env_name, "task", i, attempts))
                 states, actions = _trajectory(env, rng, noise, max_steps=300)
                 objects = np.stack([env.object_position(s) for s in states])
-                eligible = [t for t in range(preroll, len(actions) - goal_offset + 1)
-                            if np.linalg.norm(objects[t + goal_offset] - objects[t]) > max(2 * tolerance, 0.08)
-                            and _direction(env_name, objects[t], objects[t + goal_offset]) == direction]
+                eligible = [
+                    t
+                    for t in range(preroll, len(actions) - goal_offset + 1)
+                    if np.linalg.norm(objects[t + goal_offset] - objects[t]) > max(2 * tolerance, 0.08)
+                    and _direction(env_name, objects[t], objects[t + goal_offset]) == direction
+                ]
                 if eligible:
                     break
             else:
-                raise TaskSetError(f"build {env_name}: task {i} ({direction}): none of {MAX_DRAWS} oracle episodes has a "
-                                   f"start {preroll} steps in whose goal {goal_offset} steps later moved the object "
-                                   "far enough (is the oracle failing in this env?)")
+                raise TaskSetError(
+                    f"build {env_name}: task {i} ({direction}): none of {MAX_DRAWS} oracle episodes has a "
+                    f"start {preroll} steps in whose goal {goal_offset} steps later moved the object "
+                    "far enough (is the oracle failing in this env?)"
+                )
             t = int(rng.choice(eligible))
             pre_states += states[t - preroll : t + 1]
             goal_states.append(states[t + goal_offset])
@@ -191,18 +226,35 @@ def build(env_name: str, n: int, seed: int = 0, preroll: int = 30, goal_offset: 
     from .envs.state import EnvState
 
     meta = {
-        "format_version": FORMAT_VERSION, "env": env_name, "n": n, "seed": seed, "preroll": preroll,
-        "goal_offset": goal_offset, "budget": budget, "tolerance": tolerance, "noise": noise,
-        "command": command, "stack": stack.simulator(), "attempts": attempts,
+        "format_version": FORMAT_VERSION,
+        "env": env_name,
+        "n": n,
+        "seed": seed,
+        "preroll": preroll,
+        "goal_offset": goal_offset,
+        "budget": budget,
+        "tolerance": tolerance,
+        "noise": noise,
+        "command": command,
+        "stack": stack.simulator(),
+        "attempts": attempts,
     }
     buf = io.BytesIO()
-    np.savez_compressed(
-        buf, meta=np.array(json.dumps(meta)), preroll_actions=np.stack(pre_actions), oracle_actions=np.stack(oracle_actions),
-        start_sha=np.array(start_sha), goal_sha=np.array(goal_sha), direction=np.array(dirs),
-        **EnvState.stack(pre_states, "preroll_"), **EnvState.stack(goal_states, "goal_"),
-    )
+    arrays: dict[str, Any] = {  # Any: numpy's stub would match ** against savez's allow_pickle flag
+        "meta": np.array(json.dumps(meta)),
+        "preroll_actions": np.stack(pre_actions),
+        "oracle_actions": np.stack(oracle_actions),
+        "start_sha": np.array(start_sha),
+        "goal_sha": np.array(goal_sha),
+        "direction": np.array(dirs),
+        **EnvState.stack(pre_states, "preroll_"),
+        **EnvState.stack(goal_states, "goal_"),
+    }
+    np.savez_compressed(buf, **arrays)
     write_bytes_atomic(out, buf.getvalue())
-    print(f"build {env_name}: {n} tasks ({attempts} oracle episodes drawn) -> {out} ({out.stat().st_size / 1e3:.0f} kB)")
+    print(
+        f"build {env_name}: {n} tasks ({attempts} oracle episodes drawn) -> {out} ({out.stat().st_size / 1e3:.0f} kB)"
+    )
     return out
 
 
@@ -214,12 +266,17 @@ def main(argv: list[str] | None = None) -> None:
     b.add_argument("--n", type=int, default=50)
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--out", type=Path, default=None, help="default: the shipped fixtures/tasksets/<env>.npz")
-    f = sub.add_parser("frames", help="write a shipped task set's frame digests in another render (a sidecar file "
-                       "beside it; the fast digests are in the task set itself)")
+    f = sub.add_parser(
+        "frames",
+        help="write a shipped task set's frame digests in another render (a sidecar file "
+        "beside it; the fast digests are in the task set itself)",
+    )
     f.add_argument("--env", required=True, choices=ENVS)
     f.add_argument("--render", required=True, choices=[r for r in registry.RENDERS if r != "fast"])
     f.add_argument("--n", type=int, default=None, help="only the first N tasks (default: all)")
-    f.add_argument("--out", type=Path, default=None, help="default: the shipped fixtures/tasksets/<env>.<render>-frames.json")
+    f.add_argument(
+        "--out", type=Path, default=None, help="default: the shipped fixtures/tasksets/<env>.<render>-frames.json"
+    )
     s = sub.add_parser("show", help="summarise a task set")
     s.add_argument("env_or_path")
     args = parser.parse_args(argv)

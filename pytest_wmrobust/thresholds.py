@@ -67,8 +67,12 @@ class Thresholds:
     def get(self, key: str, condition: str, model: str) -> float:
         """The threshold ``key`` for ``condition`` under ``model``, most specific first."""
         model_table = self.table.get("models", {}).get(model, {})
-        for table in (model_table.get("conditions", {}).get(condition, {}), model_table,
-                      self.table.get("conditions", {}).get(condition, {}), self.table):
+        for table in (
+            model_table.get("conditions", {}).get(condition, {}),
+            model_table,
+            self.table.get("conditions", {}).get(condition, {}),
+            self.table,
+        ):
             if key in table:
                 return float(table[key])
         return DEFAULTS[key]
@@ -97,7 +101,11 @@ def _check_value(key: str, value: Any, where: str, path: Path) -> None:
 def _check(table: Any, where: str, path: Path, level: str) -> None:
     if not isinstance(table, dict):
         raise ThresholdError(f"{path}: {where.rstrip('.') or 'the file'} must be a table, got {table!r}")
-    allowed = set(DEFAULTS) | ({"conditions"} if level != "condition" else set()) | ({"models", "fuzz"} if level == "file" else set())
+    allowed = (
+        set(DEFAULTS)
+        | ({"conditions"} if level != "condition" else set())
+        | ({"models", "fuzz"} if level == "file" else set())
+    )
     for key, value in table.items():
         if key not in allowed:
             raise ThresholdError(f"{path}: unknown key {where}{key!r}; allowed here: {', '.join(sorted(allowed))}")
@@ -110,7 +118,9 @@ def _check(table: Any, where: str, path: Path, level: str) -> None:
                 raise ThresholdError(f"{path}: {where}conditions must be a table of condition names, got {value!r}")
             for name, sub in value.items():
                 if name not in CONDITIONS:
-                    raise ThresholdError(f"{path}: unknown condition {where}conditions.{name}; allowed: {', '.join(CONDITIONS)}")
+                    raise ThresholdError(
+                        f"{path}: unknown condition {where}conditions.{name}; allowed: {', '.join(CONDITIONS)}"
+                    )
                 if not isinstance(sub, dict):
                     raise ThresholdError(f"{path}: {where}conditions.{name} must be a table")
                 _check(sub, f"{where}conditions.{name}.", path, "condition")
@@ -156,7 +166,9 @@ def _read(path: Path) -> dict:
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError as err:
-        raise ThresholdError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start}); TOML files are UTF-8") from None
+        raise ThresholdError(
+            f"{path}: not UTF-8 text ({err.reason} at byte {err.start}); TOML files are UTF-8"
+        ) from None
     except tomllib.TOMLDecodeError as err:
         raise ThresholdError(f"{path}: not valid TOML: {err}") from None
 
@@ -175,9 +187,9 @@ def load(start: Path) -> Thresholds:
             return Thresholds(table, str(own))
         if project.is_file():
             tool = _read(project).get("tool", {})
-            table = tool.get("wmrobust") if isinstance(tool, dict) else None
-            if table is None:
+            section = tool.get("wmrobust") if isinstance(tool, dict) else None
+            if section is None:
                 break
-            _check(table, "tool.wmrobust.", project, "file")
-            return Thresholds(table, str(project))
+            _check(section, "tool.wmrobust.", project, "file")
+            return Thresholds(section, str(project))
     return Thresholds({}, "shipped defaults")

@@ -51,7 +51,12 @@ class Windows:
             frames.append(ep.frames[idx])
             proprio.append(ep.proprio[idx])
             actions.append(np.stack([ep.actions[j : j + fs].reshape(-1) for j in idx[:-1]]))
-        return np.asarray(picks), np.stack(frames), np.stack(proprio).astype(np.float32), np.stack(actions).astype(np.float32)
+        return (
+            np.asarray(picks),
+            np.stack(frames),
+            np.stack(proprio).astype(np.float32),
+            np.stack(actions).astype(np.float32),
+        )
 
 
 def normalisation(episodes: list[Episode], frameskip: int = 5) -> dict[str, np.ndarray]:
@@ -59,8 +64,10 @@ def normalisation(episodes: list[Episode], frameskip: int = 5) -> dict[str, np.n
     actions = np.concatenate([ep.actions for ep in episodes])
     proprio = np.concatenate([ep.proprio for ep in episodes])
     return {
-        "action_mean": np.tile(actions.mean(0), frameskip), "action_std": np.tile(actions.std(0) + 1e-6, frameskip),
-        "proprio_mean": proprio.mean(0), "proprio_std": proprio.std(0) + 1e-6,
+        "action_mean": np.tile(actions.mean(0), frameskip),
+        "action_std": np.tile(actions.std(0) + 1e-6, frameskip),
+        "proprio_mean": proprio.mean(0),
+        "proprio_std": proprio.std(0) + 1e-6,
     }
 
 
@@ -77,7 +84,7 @@ def set_lr(opt: torch.optim.Optimizer, lr: float) -> None:
 class Run:
     """A training run folder: resumable state, loss log and a progress line."""
 
-    def __init__(self, root: str | Path):
+    def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
         self.root.mkdir(parents=True, exist_ok=True)
 
@@ -117,14 +124,21 @@ def provenance(data: Dataset, train_commands: list[str], evaluation: Path | None
         "data": {k: data.manifest[k] for k in ("env", "seed", "noise", "max_steps", "image_size")},
         "data_episodes": len(data.names),
         "data_command": f"python -m pytest_wmrobust.data collect --env {data.env} --episodes {len(data.names)} "
-                        f"--seed {data.manifest['seed']} --noise {data.manifest['noise']}",
-        "train_commands": train_commands, "commit": git_commit(), **facts,
+        f"--seed {data.manifest['seed']} --noise {data.manifest['noise']}",
+        "train_commands": train_commands,
+        "commit": git_commit(),
+        **facts,
     }
     if evaluation is not None:
         ev = json.loads(evaluation.read_text())
         wins = [r["success"] for r in ev["results"]]
-        record["clean_success"] = {"rate": sum(wins) / len(wins), "successes": sum(wins), "tasks": len(wins),
-                                   "planner": ev["settings"], "command": ev.get("command", "")}
+        record["clean_success"] = {
+            "rate": sum(wins) / len(wins),
+            "successes": sum(wins),
+            "tasks": len(wins),
+            "planner": ev["settings"],
+            "command": ev.get("command", ""),
+        }
     return record
 
 
@@ -132,6 +146,15 @@ def write_provenance(checkpoint: Path, record: dict) -> Path:
     """``<checkpoint>.md`` beside the weights: the provenance record, readable and machine-parsable."""
     from .atomic import write_text_atomic
 
-    lines = [f"# Provenance of `{checkpoint.name}`", "", "Trained here, by this repository's own commands, on data its own",
-             "commands collected (no downloaded weights).", "", "```json", json.dumps(record, indent=1), "```", ""]
+    lines = [
+        f"# Provenance of `{checkpoint.name}`",
+        "",
+        "Trained here, by this repository's own commands, on data its own",
+        "commands collected (no downloaded weights).",
+        "",
+        "```json",
+        json.dumps(record, indent=1),
+        "```",
+        "",
+    ]
     return write_text_atomic(checkpoint.with_suffix(".md"), "\n".join(lines))

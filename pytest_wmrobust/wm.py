@@ -77,15 +77,35 @@ def load_model(spec: str, env: str, checkpoint: str | Path | None = None, device
     except CheckpointError:
         raise
     except Exception as err:  # a user's factory may raise anything: name it once, at start
-        raise ValueError(f"--wm={spec}: {module_name}.{factory_name}(env={env!r}, checkpoint={checkpoint!r}) raised "
-                         f"{type(err).__name__}: {err}") from None
+        raise ValueError(
+            f"--wm={spec}: {module_name}.{factory_name}(env={env!r}, checkpoint={checkpoint!r}) raised "
+            f"{type(err).__name__}: {err}"
+        ) from None
     if not isinstance(model, WorldModel):
-        missing = [a for a in ("name", "history", "frameskip", "env_action_dim", "digest", "encode", "rollout", "distance",
-                               "normalise_actions", "denormalise_actions") if not hasattr(model, a)]
-        raise ValueError(f"--wm={spec}: {factory_name}() returned {type(model).__name__}, which lacks the WorldModel "
-                         f"interface (missing: {', '.join(missing)})")
+        missing = [
+            a
+            for a in (
+                "name",
+                "history",
+                "frameskip",
+                "env_action_dim",
+                "digest",
+                "encode",
+                "rollout",
+                "distance",
+                "normalise_actions",
+                "denormalise_actions",
+            )
+            if not hasattr(model, a)
+        ]
+        raise ValueError(
+            f"--wm={spec}: {factory_name}() returned {type(model).__name__}, which lacks the WorldModel "
+            f"interface (missing: {', '.join(missing)})"
+        )
     trained = getattr(model, "trained_env", None)
     if trained is not None and trained != env:
-        raise CheckpointError(f"--wm={spec}: the weights{f' {checkpoint}' if checkpoint else ''} were trained on {trained} "
-                              f"data, but the run's env is {env}; pass --wm-env {trained}, or weights trained on {env}")
+        raise CheckpointError(
+            f"--wm={spec}: the weights{f' {checkpoint}' if checkpoint else ''} were trained on {trained} "
+            f"data, but the run's env is {env}; pass --wm-env {trained}, or weights trained on {env}"
+        )
     return model

@@ -53,12 +53,16 @@ def main() -> None:
         plan = torch.as_tensor(agent.planner.plan(ctx, past, goal, 0).actions)[None]
         row = []
         for label, h in (("4 blocks", 4), ("5 blocks", 5)):
-            o, p = (float(model.distance(model.rollout(ctx, past, s[:, :h])[:, -1], goal).mean()) for s in (blocks, plan))
+            o, p = (
+                float(model.distance(model.rollout(ctx, past, s[:, :h])[:, -1], goal).mean()) for s in (blocks, plan)
+            )
             wins[label] += o < p
             row.append(f"{label}: oracle {o:.4f} vs plan {p:.4f}")
         print(f"{task.id} ({task.direction}): " + "; ".join(row), flush=True)
-    print(f"{args.wm} on {args.env}, {len(failed)} failed tasks: the oracle's actions cost less than CEM's plan in "
-          f"{wins['4 blocks']} at 4 blocks and {wins['5 blocks']} at 5 blocks (the planner's cost)")
+    print(
+        f"{args.wm} on {args.env}, {len(failed)} failed tasks: the oracle's actions cost less than CEM's plan in "
+        f"{wins['4 blocks']} at 4 blocks and {wins['5 blocks']} at 5 blocks (the planner's cost)"
+    )
 
 
 if __name__ == "__main__":

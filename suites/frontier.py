@@ -9,9 +9,11 @@ breaking point, passing or not, goes to the report with its plot.
 
 import pytest
 
+from pytest_wmrobust.fixtures.frontier import FrontierFixture
+
 
 @pytest.mark.parametrize("stage", ["representation", "prediction", "planning"])
-def test_breaking_point_lies_beyond_the_paper_setting(condition, stage, frontier):
+def test_breaking_point_lies_beyond_the_paper_setting(condition: str, stage: str, frontier: FrontierFixture) -> None:
     found = frontier.search(condition)[stage]
     frontier.record(found)
     assert found.beyond_reference, f"{condition} {stage} ({found.metric} vs {found.threshold:g}): {found.describe()}"

@@ -15,13 +15,19 @@ Per condition, three tests:
 Effort is set by ``--wm-fuzz-profile`` (quick for CI, thorough to hunt).
 """
 
+from typing import Any
+
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pytest_wmrobust import strategies
+from pytest_wmrobust.fixtures.fuzz import FuzzFixture
 from pytest_wmrobust.severity import SEVERITIES
 
 DIR_RELATIVE, DIR_ABSOLUTE = 0.05, 0.05
+
+# The two @given tests below stay exactly as written: with the quick profile (derandomized), Hypothesis seeds
+# their draws from their source and signature, so annotating or reformatting them would change every finding.
 
 
 @settings(settings.get_profile("wmrobust"))
@@ -50,6 +56,6 @@ def test_more_severe_never_shifts_less(condition, fuzz, draw):
                              f"{harsh} on task {task} (tolerance: {DIR_RELATIVE:.0%} + {DIR_ABSOLUTE} d_step)")
 
 
-def test_kept_example(kept_example, fuzz):
+def test_kept_example(kept_example: dict[str, Any], fuzz: FuzzFixture) -> None:
     params = {k: v for k, v in kept_example.items() if k not in ("condition", "task")}
     fuzz.check(kept_example["condition"], params, kept_example["task"])

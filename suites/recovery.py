@@ -12,17 +12,22 @@ distance for the first action and for the whole sequence.
 import pytest
 
 from pytest_wmrobust import checks
+from pytest_wmrobust.fixtures.run import WmFixture
 
 CONDITIONS = ("delay_5", "delay_10")
 
 
-def test_restoring_the_latest_entry_moves_the_plan_toward_clean(condition, wm):
+def test_restoring_the_latest_entry_moves_the_plan_toward_clean(condition: str, wm: WmFixture) -> None:
     found = wm.recovery(condition)
     wm.find("recovery", found)
     s = found["summary"]
     if s["pairs"] == 0:
         pytest.skip(f"{condition}: no task's degraded plan differed from the clean one; nothing to restore")
     check = checks.recovery(s["toward_clean_fraction"], wm.threshold("recovery_min", condition))
-    wm.verdict(check, condition, f"restoring the latest entry moved the plan toward clean in {s['toward_clean']}/"
-               f"{s['pairs']} pairs; median decrease of the distance to the clean plan: first action "
-               f"{s['median_decrease_first_action']:+.1%}, sequence {s['median_decrease_sequence']:+.1%}")
+    wm.verdict(
+        check,
+        condition,
+        f"restoring the latest entry moved the plan toward clean in {s['toward_clean']}/"
+        f"{s['pairs']} pairs; median decrease of the distance to the clean plan: first action "
+        f"{s['median_decrease_first_action']:+.1%}, sequence {s['median_decrease_sequence']:+.1%}",
+    )

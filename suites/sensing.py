@@ -7,30 +7,45 @@ the user's ``[tool.wmrobust]`` table or the shipped defaults, through one
 """
 
 from pytest_wmrobust import checks
+from pytest_wmrobust.fixtures.run import WmFixture
 
 
-def test_representation_shift(condition, wm):
+def test_representation_shift(condition: str, wm: WmFixture) -> None:
     value = wm.result(condition).stage123["d_repr"]
-    wm.verdict(checks.representation(value, wm.threshold("repr_max", condition)), condition,
-               f"largest: {wm.drivers(condition, 'd_repr')}")
+    wm.verdict(
+        checks.representation(value, wm.threshold("repr_max", condition)),
+        condition,
+        f"largest: {wm.drivers(condition, 'd_repr')}",
+    )
 
 
-def test_prediction_residual(condition, wm):
+def test_prediction_residual(condition: str, wm: WmFixture) -> None:
     value = wm.result(condition).stage123["residual"]
-    wm.verdict(checks.prediction(value, wm.threshold("residual_max", condition)), condition,
-               f"largest: {wm.drivers(condition, 'residual')}")
+    wm.verdict(
+        checks.prediction(value, wm.threshold("residual_max", condition)),
+        condition,
+        f"largest: {wm.drivers(condition, 'residual')}",
+    )
 
 
-def test_planner_preference(condition, wm):
+def test_planner_preference(condition: str, wm: WmFixture) -> None:
     stage = wm.result(condition).stage123
     check = checks.planning(stage["same_top_fraction"], wm.threshold("same_top_min", condition))
-    wm.verdict(check, condition, f"same-top {stage['same_top']}/{stage['n']}, median rank {stage['median_rank']}, "
-               f"worst clean-winner ranks: {wm.drivers(condition, 'clean_winner_rank')}")
+    wm.verdict(
+        check,
+        condition,
+        f"same-top {stage['same_top']}/{stage['n']}, median rank {stage['median_rank']}, "
+        f"worst clean-winner ranks: {wm.drivers(condition, 'clean_winner_rank')}",
+    )
 
 
-def test_task_outcome(condition, wm):
+def test_task_outcome(condition: str, wm: WmFixture) -> None:
     out = wm.result(condition).stage4
     check = checks.outcome(out["ci_low"], wm.threshold("dsr_lower_min", condition), out["n"])
-    wm.verdict(check, condition, f"dSR = {out['dsr']:+.2f} [{out['ci_low']:+.2f}, {out['ci_high']:+.2f}]; SR "
-               f"{out['sr_clean']:.0%} -> {out['sr_degraded']:.0%}, {out['down_flips']} down-flips, "
-               f"{out['up_flips']} up-flips")
+    wm.verdict(
+        check,
+        condition,
+        f"dSR = {out['dsr']:+.2f} [{out['ci_low']:+.2f}, {out['ci_high']:+.2f}]; SR "
+        f"{out['sr_clean']:.0%} -> {out['sr_degraded']:.0%}, {out['down_flips']} down-flips, "
+        f"{out['up_flips']} up-flips",
+    )

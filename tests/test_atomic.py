@@ -37,9 +37,22 @@ def test_folder_swap_replaces_the_set_and_keeps_foreign_files(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary folders left behind
 
 
-MINIMAL = {"schema": report.SCHEMA, "version": report.SCHEMA_VERSION, "model": {"spec": "dinowm", "digest": "x"},
-           "env": "scene-drawer", "seed": 0, "planner": {}, "profile": "cpu", "conditions": {}, "frontier": [],
-           "fuzz": [], "directional": [], "recovery": [], "transitions": {}, "checks": []}
+MINIMAL = {
+    "schema": report.SCHEMA,
+    "version": report.SCHEMA_VERSION,
+    "model": {"spec": "dinowm", "digest": "x"},
+    "env": "scene-drawer",
+    "seed": 0,
+    "planner": {},
+    "profile": "cpu",
+    "conditions": {},
+    "frontier": [],
+    "fuzz": [],
+    "directional": [],
+    "recovery": [],
+    "transitions": {},
+    "checks": [],
+}
 
 
 def test_an_interrupted_report_never_replaces_a_complete_one(tmp_path, monkeypatch):

@@ -38,11 +38,14 @@ def test_computed_once_then_reused_from_memory_and_disk(tmp_path):
     assert not second.rejected
 
 
-@pytest.mark.parametrize("tamper, why", [
-    (lambda blob: blob["value"].update(error_mm=1.0), "content does not match its digest"),
-    (lambda blob: blob.update(schema=1), "schema 1, not 2"),
-    (lambda blob: blob["fields"].update(seed=5), "key fields differ"),
-])
+@pytest.mark.parametrize(
+    "tamper, why",
+    [
+        (lambda blob: blob["value"].update(error_mm=1.0), "content does not match its digest"),
+        (lambda blob: blob.update(schema=1), "schema 1, not 2"),
+        (lambda blob: blob["fields"].update(seed=5), "key fields differ"),
+    ],
+)
 def test_an_edited_entry_is_recomputed_and_said(tmp_path, tamper, why):
     compute, calls = counting()
     RunCache(tmp_path, "clean").get(FIELDS, compute, valid)
@@ -61,10 +64,11 @@ def test_wrong_types_with_a_matching_digest_are_recomputed(tmp_path):
 
     cache = RunCache(tmp_path, "clean")
     value = {"success": "yes"}
-    entry_path(cache).write_text(json.dumps({"schema": SCHEMA, "fields": FIELDS, "value": value,
-                                             "sha256": _digest(FIELDS, value)}))
+    entry_path(cache).write_text(
+        json.dumps({"schema": SCHEMA, "fields": FIELDS, "value": value, "sha256": _digest(FIELDS, value)})
+    )
     compute, calls = counting()
-    assert cache.get(FIELDS, compute, valid)["success"] is True
+    assert cache.get(FIELDS, compute, valid)["success"] is True and len(calls) == 1
     assert list(cache.rejected.values()) == ["missing or mistyped values"]
 
 
@@ -76,7 +80,7 @@ def test_garbage_and_a_folder_in_place_of_an_entry_are_not_fatal(tmp_path):
     other = RunCache(tmp_path, "clean2")
     entry_path(other).mkdir()
     assert other.get(FIELDS, compute, valid)["success"] is True  # computed, could not be stored: said, not fatal
-    assert other.rejected and other.unwritable
+    assert other.rejected and other.unwritable and len(calls) == 2  # each entry computed once
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
@@ -95,7 +99,7 @@ def test_a_cache_root_that_cannot_be_made_still_computes(tmp_path):
     (tmp_path / "file").write_text("x")
     compute, calls = counting()
     cache = RunCache(tmp_path / "file", "clean")  # the root is under a plain file
-    assert cache.get(FIELDS, compute, valid)["success"] is True and cache.unwritable
+    assert cache.get(FIELDS, compute, valid)["success"] is True and cache.unwritable and len(calls) == 1
 
 
 def test_get_all_leaves_a_busy_entry_to_its_owner_and_reads_it_when_done(tmp_path):
@@ -137,6 +141,9 @@ def test_get_all_leaves_a_busy_entry_to_its_owner_and_reads_it_when_done(tmp_pat
     finally:
         proc.wait(timeout=30)
     assert order == [0, 2]  # the busy entry was not computed a second time
-    assert values == [{"success": True, "error_mm": 0.0}, {"success": False, "error_mm": 99.0},
-                      {"success": True, "error_mm": 2.0}]
+    assert values == [
+        {"success": True, "error_mm": 0.0},
+        {"success": False, "error_mm": 99.0},
+        {"success": True, "error_mm": 2.0},
+    ]
     assert (cache.computed, cache.reused) == (2, 1)

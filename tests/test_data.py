@@ -5,14 +5,18 @@ import json
 import numpy as np
 import pytest
 
-from pytest_wmrobust.data import Dataset, DataError, Episode, collect, encode_episode, read_episode
+from pytest_wmrobust.data import DataError, Dataset, Episode, collect, encode_episode, read_episode
 from pytest_wmrobust.training import Windows, normalisation
 
 
 def episode(t=30, seed=0):
     rng = np.random.default_rng(seed)
-    return Episode(rng.integers(0, 256, (t + 1, 64, 64, 3), dtype=np.uint8), rng.normal(size=(t, 5)).astype(np.float32),
-                   rng.normal(size=(t + 1, 6)).astype(np.float32), rng.normal(size=(t + 1, 1)).astype(np.float32))
+    return Episode(
+        rng.integers(0, 256, (t + 1, 64, 64, 3), dtype=np.uint8),
+        rng.normal(size=(t, 5)).astype(np.float32),
+        rng.normal(size=(t + 1, 6)).astype(np.float32),
+        rng.normal(size=(t + 1, 1)).astype(np.float32),
+    )
 
 
 def test_round_trip(tmp_path):
@@ -27,20 +31,20 @@ def test_truncated_and_corrupted_files_are_clear_errors(tmp_path):
     data = encode_episode(episode())
     path = tmp_path / "e.npz"
     path.write_bytes(data[: len(data) // 2])
-    with pytest.raises(DataError, match="e.npz: corrupted or truncated episode file"):
+    with pytest.raises(DataError, match=r"e\.npz: corrupted or truncated episode file"):
         read_episode(path)
     flipped = bytearray(data)
     flipped[len(data) // 3] ^= 0xFF
     path.write_bytes(bytes(flipped))
-    with pytest.raises(DataError, match="e.npz"):
+    with pytest.raises(DataError, match=r"e\.npz"):
         read_episode(path)
     path.write_bytes(data)
-    with pytest.raises(DataError, match="sha256 differs from manifest.json"):
+    with pytest.raises(DataError, match=r"sha256 differs from manifest\.json"):
         read_episode(path, sha256="0" * 64)
 
 
 def test_dataset_needs_a_manifest(tmp_path):
-    with pytest.raises(DataError, match="no manifest.json"):
+    with pytest.raises(DataError, match=r"no manifest\.json"):
         Dataset(tmp_path)
     (tmp_path / "manifest.json").write_text("{not json")
     with pytest.raises(DataError, match="not valid JSON"):
@@ -51,9 +55,11 @@ def test_windows_and_normalisation():
     eps = [episode(30, 0), episode(40, 1)]
     windows = Windows(eps, frames_per_window=4, frameskip=5)
     assert len(windows) == (30 - 15 + 1) + (40 - 15 + 1)
-    picks, frames, proprio, actions = windows.gather([(1, 2)])
+    _, frames, proprio, actions = windows.gather([(1, 2)])
     assert frames.shape == (1, 4, 64, 64, 3) and proprio.shape == (1, 4, 6) and actions.shape == (1, 3, 25)
-    assert np.array_equal(frames[0, 1], eps[1].frames[7]) and np.array_equal(actions[0, 2], eps[1].actions[12:17].reshape(-1))
+    assert np.array_equal(frames[0, 1], eps[1].frames[7]) and np.array_equal(
+        actions[0, 2], eps[1].actions[12:17].reshape(-1)
+    )
     norms = normalisation(eps)
     assert norms["action_mean"].shape == (25,) and np.allclose(norms["action_mean"][:5], norms["action_mean"][5:10])
 

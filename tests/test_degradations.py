@@ -22,20 +22,34 @@ frames = st.tuples(st.integers(8, 96), st.integers(8, 96), st.integers(0, 2**16)
 
 def test_conditions_in_table_order():
     assert degradations.CONDITIONS == (
-        "low_light", "overexposure", "motion_blur", "transient_occlusion", "water_drop",
-        "frame_loss", "substitution_prior", "substitution_current", "delay_5", "delay_10",
+        "low_light",
+        "overexposure",
+        "motion_blur",
+        "transient_occlusion",
+        "water_drop",
+        "frame_loss",
+        "substitution_prior",
+        "substitution_current",
+        "delay_5",
+        "delay_10",
     )
-    assert degradations.VISUAL == degradations.CONDITIONS[:5]
-    assert degradations.TEMPORAL == degradations.CONDITIONS[5:]
+    assert degradations.CONDITIONS[:5] == degradations.VISUAL
+    assert degradations.CONDITIONS[5:] == degradations.TEMPORAL
 
 
 @pytest.mark.parametrize(
     "name, params",
     [
-        ("low_light", {"gain": 0.2}), ("overexposure", {"factor": 2.2}), ("motion_blur", {"kernel": 11, "angle": 0.0}),
-        ("transient_occlusion", {"size": 45, "segment": 5, "p": 0.8}), ("water_drop", {"droplets": 8, "coverage": 0.2}),
-        ("frame_loss", {"p": 0.4}), ("substitution_prior", {"position": 1, "p": 1.0}),
-        ("substitution_current", {"p": 1.0}), ("delay_5", {"steps": 5}), ("delay_10", {"steps": 10}),
+        ("low_light", {"gain": 0.2}),
+        ("overexposure", {"factor": 2.2}),
+        ("motion_blur", {"kernel": 11, "angle": 0.0}),
+        ("transient_occlusion", {"size": 45, "segment": 5, "p": 0.8}),
+        ("water_drop", {"droplets": 8, "coverage": 0.2}),
+        ("frame_loss", {"p": 0.4}),
+        ("substitution_prior", {"position": 1, "p": 1.0}),
+        ("substitution_current", {"p": 1.0}),
+        ("delay_5", {"steps": 5}),
+        ("delay_10", {"steps": 10}),
     ],
 )
 def test_defaults_are_table_1(name, params):
@@ -98,13 +112,16 @@ def test_bad_frame_shape_and_step(name):
     cond = degradations.make(name)
     with pytest.raises(ValueError, match="frame_shape must be"):
         cond.episode(0, (8, 8))
-    with pytest.raises(ValueError, match="env step t must be an integer, got 1.5"):
+    with pytest.raises(ValueError, match=r"env step t must be an integer, got 1\.5"):
         cond.episode(0, (8, 8, 3)).apply(frame(0, (8, 8, 3)), 1.5)
 
 
 NEUTRAL = {
-    "low_light": {"gain": 1.0}, "overexposure": {"factor": 1.0}, "motion_blur": {"kernel": 1},
-    "transient_occlusion": {"p": 0.0}, "water_drop": {"coverage": 0.0},
+    "low_light": {"gain": 1.0},
+    "overexposure": {"factor": 1.0},
+    "motion_blur": {"kernel": 1},
+    "transient_occlusion": {"p": 0.0},
+    "water_drop": {"coverage": 0.0},
 }
 
 
@@ -158,12 +175,15 @@ def test_motion_blur_is_the_centred_line_kernel_with_reflect_101():
 @pytest.mark.parametrize("angle", [0.0, 30.0, 45.0, 90.0, 135.0, 170.0])
 @pytest.mark.parametrize("kernel", [3, 11, 21])
 def test_motion_blur_cropped_kernel_matches_full_kernel(kernel, angle):
-    image = frame(4, (64, 64, 3))
-    out = degradations.make("motion_blur", kernel=kernel, angle=angle).episode(0, (224, 224, 3))
-    big = frame(4)
-    full = cv2.filter2D(big, -1, line_kernel(kernel, angle), borderType=cv2.BORDER_REFLECT_101)
-    assert np.abs(out.apply(big, 0).astype(int) - full).max() <= 1
-    assert image.shape == (64, 64, 3)
+    """At 224 px and at 64 px (where the kernel scales down, to the identity for 3 px), the cropped filter is
+    the full line kernel's filter."""
+    cond = degradations.make("motion_blur", kernel=kernel, angle=angle)
+    for side in (224, 64):
+        image = frame(4, (side, side, 3))
+        length = scale_odd(kernel, side)
+        full = cv2.filter2D(image, -1, line_kernel(length, angle), borderType=cv2.BORDER_REFLECT_101)
+        out = cond.episode(0, image.shape).apply(image, 0)
+        assert np.abs(out.astype(int) - (image if length == 1 else full)).max() <= 1, (side, length)
 
 
 def test_line_kernel_has_unit_sum_and_point_symmetry():
@@ -231,7 +251,11 @@ def test_parameters_shrink_toward_their_neutral_value():
     from hypothesis import find, settings
 
     many = settings(max_examples=2000, database=None)
-    assert find(strategies.params("low_light"), lambda p: p["gain"] < 0.3, settings=many)["gain"] == pytest.approx(0.299)
-    assert find(strategies.params("overexposure"), lambda p: p["factor"] > 3.3, settings=many)["factor"] == pytest.approx(3.304)
+    assert find(strategies.params("low_light"), lambda p: p["gain"] < 0.3, settings=many)["gain"] == pytest.approx(
+        0.299
+    )
+    assert find(strategies.params("overexposure"), lambda p: p["factor"] > 3.3, settings=many)[
+        "factor"
+    ] == pytest.approx(3.304)
     assert find(strategies.params("motion_blur"), lambda p: p["kernel"] > 9, settings=many)["kernel"] == 11
     assert find(strategies.params("delay_5"), lambda p: p["steps"] >= 4, settings=many)["steps"] == 4

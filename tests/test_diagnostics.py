@@ -12,8 +12,15 @@ from pytest_wmrobust.sensing import Window
 
 
 def episode(success, error_mm=10.0, exposed=False, latest=False):
-    exposure = {"kind": "stale", "calls": 2, "calls_exposed": int(exposed) * 2, "calls_latest": int(latest),
-                "exposed": exposed, "latest_exposed": latest, "first_call_exposed": exposed}
+    exposure = {
+        "kind": "stale",
+        "calls": 2,
+        "calls_exposed": int(exposed) * 2,
+        "calls_latest": int(latest),
+        "exposed": exposed,
+        "latest_exposed": latest,
+        "first_call_exposed": exposed,
+    }
     return Episode("t", "c", success, None, error_mm, 50, 2, exposure=exposure)
 
 
@@ -27,14 +34,19 @@ def test_exposure_counts_tasks_and_scores_the_exposed_subset():
 
 
 def row(clean_ok, deg_ok, clean_mm, deg_mm, first_clean=True):
-    return {"clean": {"success": clean_ok, "terminal_error_mm": clean_mm},
-            "degraded": {"success": deg_ok, "terminal_error_mm": deg_mm}, "first_window_clean": first_clean}
+    return {
+        "clean": {"success": clean_ok, "terminal_error_mm": clean_mm},
+        "degraded": {"success": deg_ok, "terminal_error_mm": deg_mm},
+        "first_window_clean": first_clean,
+    }
 
 
 def test_transitions_count_flips_large_errors_and_their_overlap_per_family():
     conditions = {
         "low_light": {"per_task": [row(True, False, 10, 90), row(True, False, 10, 30), row(False, True, 80, 5)]},
-        "transient_occlusion": {"per_task": [row(True, False, 10, 60, first_clean=True), row(True, True, 10, 10, False)]},
+        "transient_occlusion": {
+            "per_task": [row(True, False, 10, 60, first_clean=True), row(True, True, 10, 10, False)]
+        },
         "delay_5": {"per_task": [row(True, True, 10, 70)]},
     }
     family = {"low_light": "visual", "transient_occlusion": "visual", "delay_5": "temporal"}
@@ -42,8 +54,11 @@ def test_transitions_count_flips_large_errors_and_their_overlap_per_family():
     v = t["visual"]
     assert (v["pairs"], v["clean_successes"], v["down_flips"], v["up_flips"]) == (5, 4, 3, 1)
     assert (v["large_error_increases_among_clean_successes"], v["down_flips_with_large_error"]) == (2, 2)
-    assert v["transient_occlusion"] == {"down_flips_first_plan_clean": 1, "down_flips_first_plan_occluded": 0,
-                                        "first_plan_clean": 1}
+    assert v["transient_occlusion"] == {
+        "down_flips_first_plan_clean": 1,
+        "down_flips_first_plan_occluded": 0,
+        "first_plan_clean": 1,
+    }
     assert t["temporal"]["large_error_increases_among_clean_successes"] == 1 and t["temporal"]["down_flips"] == 0
 
 
@@ -58,12 +73,32 @@ def test_restoring_the_latest_entry_changes_only_that_entry():
 
 
 def test_recovery_summary_counts_only_pairs_whose_plan_moved():
-    pairs = [{"counts": True, "first_degraded": 2.0, "first_restored": 1.0, "sequence_degraded": 4.0,
-              "sequence_restored": 1.0, "toward_clean": True},
-             {"counts": True, "first_degraded": 1.0, "first_restored": 1.5, "sequence_degraded": 2.0,
-              "sequence_restored": 3.0, "toward_clean": False},
-             {"counts": False, "first_degraded": 0.0, "first_restored": 0.0, "sequence_degraded": 0.0,
-              "sequence_restored": 0.0, "toward_clean": False}]
+    pairs = [
+        {
+            "counts": True,
+            "first_degraded": 2.0,
+            "first_restored": 1.0,
+            "sequence_degraded": 4.0,
+            "sequence_restored": 1.0,
+            "toward_clean": True,
+        },
+        {
+            "counts": True,
+            "first_degraded": 1.0,
+            "first_restored": 1.5,
+            "sequence_degraded": 2.0,
+            "sequence_restored": 3.0,
+            "toward_clean": False,
+        },
+        {
+            "counts": False,
+            "first_degraded": 0.0,
+            "first_restored": 0.0,
+            "sequence_degraded": 0.0,
+            "sequence_restored": 0.0,
+            "toward_clean": False,
+        },
+    ]
     s = recovery.summarise(pairs)
     assert (s["pairs"], s["tasks"], s["toward_clean"], s["toward_clean_fraction"]) == (2, 3, 1, 0.5)
     assert s["median_decrease_first_action"] == pytest.approx((0.5 - 0.5) / 2)
@@ -71,13 +106,24 @@ def test_recovery_summary_counts_only_pairs_whose_plan_moved():
 
 
 @pytest.mark.slow
-def test_recovery_suite_reports_pairs_and_medians(pytester):
-    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--wm=dinowm", "--suite=recovery", "--wm-tasks=2",
-                                           "--wm-profile=smoke", "--wm-report=out")
-    assert result.ret in (0, 1)
-    result.stdout.fnmatch_lines(["*recovery counterfactual (latest entry restored):*",
-                                 "*delay_5: restored plan nearer the clean one in */* pairs (2 tasks)*"])
+def test_recovery_suite_reports_pairs_and_medians(pytester, run_follows_report):
+    result = pytester.runpytest_subprocess(
+        "-p",
+        "no:cacheprovider",
+        "--wm=dinowm",
+        "--suite=recovery",
+        "--wm-tasks=2",
+        "--wm-profile=smoke",
+        "--wm-report=out",
+    )
     report = json.loads((pytester.path / "out" / "report.json").read_text())
+    run_follows_report(result, report)
+    result.stdout.fnmatch_lines(
+        [
+            "*recovery counterfactual (latest entry restored):*",
+            "*delay_5: restored plan nearer the clean one in */* pairs (2 tasks)*",
+        ]
+    )
     assert [r["condition"] for r in report["recovery"]] == ["delay_5", "delay_10"]
     for r in report["recovery"]:
         assert len(r["pairs"]) == 2 and all(p["latest_corrupted"] for p in r["pairs"])  # a delay always stales it

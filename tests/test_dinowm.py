@@ -62,7 +62,9 @@ def test_checkpoint_round_trip_and_planning(model, tmp_path):
     assert torch.allclose(loaded.encode(frames(1, 3), np.zeros((1, 3, 4))), z)
     assert loaded.provenance == {"note": "test"} and len(loaded.digest) == 64
     assert load(env="any", checkpoint=path).digest == loaded.digest
-    plan = CEMPlanner(loaded, CEMSettings(samples=16, elites=4, iterations=2)).plan(z, torch.zeros(1, 2, 25), z[:, -1], 0)
+    plan = CEMPlanner(loaded, CEMSettings(samples=16, elites=4, iterations=2)).plan(
+        z, torch.zeros(1, 2, 25), z[:, -1], 0
+    )
     assert plan.actions.shape == (5, 25)
 
 
@@ -73,16 +75,22 @@ def test_checkpoint_errors_name_the_file_and_the_mismatch(model, tmp_path):
         load(env="nowhere")
     broken = tmp_path / "broken.pt"
     broken.write_bytes(save_checkpoint(model, tmp_path / "ok.pt", {}).read_bytes()[:500])
-    with pytest.raises(CheckpointError, match="broken.pt: not a readable torch checkpoint"):
+    with pytest.raises(CheckpointError, match=r"broken\.pt: not a readable torch checkpoint"):
         load_checkpoint(broken)
     other = tmp_path / "other.pt"
     torch.save({"format": "something-else"}, other)
-    with pytest.raises(CheckpointError, match="expected a 'pytest-wmrobust/dinowm' checkpoint, found format 'something-else'"):
+    with pytest.raises(
+        CheckpointError, match="expected a 'pytest-wmrobust/dinowm' checkpoint, found format 'something-else'"
+    ):
         load_checkpoint(other)
     blob = torch.load(tmp_path / "ok.pt", weights_only=True)
     blob["config"]["token_dim"] = 16
     torch.save(blob, other)
-    with pytest.raises(CheckpointError, match=r"do not fit the DinoWM architecture.*shape mismatches .*encoder.head.weight: expected \(16, 96\), found \(32, 96\)"):
+    with pytest.raises(
+        CheckpointError,
+        match=r"do not fit the DinoWM architecture.*shape mismatches "
+        r".*encoder.head.weight: expected \(16, 96\), found \(32, 96\)",
+    ):
         load_checkpoint(other)
 
 
@@ -92,8 +100,16 @@ def hub_state_dict(cfg):
 
     torch.manual_seed(0)
     state = DinoV2Encoder(cfg).state_dict()
-    assert {"cls_token", "pos_embed", "mask_token", "patch_embed.proj.weight", "blocks.0.ls1.gamma",
-            "blocks.0.attn.qkv.weight", "blocks.0.mlp.fc1.weight", "norm.weight"} <= set(state)
+    assert {
+        "cls_token",
+        "pos_embed",
+        "mask_token",
+        "patch_embed.proj.weight",
+        "blocks.0.ls1.gamma",
+        "blocks.0.attn.qkv.weight",
+        "blocks.0.mlp.fc1.weight",
+        "norm.weight",
+    } <= set(state)
     return {k: torch.randn_like(v) * 0.02 for k, v in state.items()}
 
 
@@ -106,8 +122,19 @@ def test_dinov2_state_dict_loads_as_dinowm_encoder(tmp_path):
     encoder = load_dinov2(path, cfg)
     tokens = encoder(torch.zeros(2, 3, 196, 196))
     assert tokens.shape == (2, 196, 64)  # 14 x 14 patch tokens, CLS dropped, as DINO-WM uses them
-    wm = DinoWM(DinoWMConfig(image_size=196, patch=14, encoder_dim=64, encoder_depth=2, encoder_heads=2, token_dim=64,
-                             encoder="dinov2", predictor_depth=1, proprio_dim=4))
+    wm = DinoWM(
+        DinoWMConfig(
+            image_size=196,
+            patch=14,
+            encoder_dim=64,
+            encoder_depth=2,
+            encoder_heads=2,
+            token_dim=64,
+            encoder="dinov2",
+            predictor_depth=1,
+            proprio_dim=4,
+        )
+    )
     wm.encoder.load_state_dict(encoder.state_dict())
     z = wm.encode(frames(1, 3), np.zeros((1, 3, 4)))
     assert z.shape == (1, 3, 196 * 64 + 4)
@@ -120,10 +147,14 @@ def test_dinov2_file_that_differs_is_named(tmp_path):
     state = hub_state_dict(cfg)
     del state["blocks.1.ls2.gamma"]
     torch.save(state, tmp_path / "cut.pth")
-    with pytest.raises(CheckpointError, match=r"cut.pth: weights do not fit the DinoV2Encoder.*missing \['blocks.1.ls2.gamma'\]"):
+    with pytest.raises(
+        CheckpointError, match=r"cut.pth: weights do not fit the DinoV2Encoder.*missing \['blocks.1.ls2.gamma'\]"
+    ):
         load_dinov2(tmp_path / "cut.pth", cfg)
     torch.save(hub_state_dict(DinoV2Config(depth=2, dim=32, heads=2)), tmp_path / "narrow.pth")
-    with pytest.raises(CheckpointError, match=r"shape mismatches \['blocks.0.attn.proj.bias: expected \(64,\), found \(32,\)'"):
+    with pytest.raises(
+        CheckpointError, match=r"shape mismatches \['blocks.0.attn.proj.bias: expected \(64,\), found \(32,\)'"
+    ):
         load_dinov2(tmp_path / "narrow.pth", cfg)
     with pytest.raises(ValueError, match="token_dim \\(32\\) must equal encoder_dim \\(64\\)"):
         DinoWMConfig(encoder="dinov2", encoder_dim=64, token_dim=32)

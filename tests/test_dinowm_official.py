@@ -22,9 +22,15 @@ from pytest_wmrobust.models.dinowm.dinov2 import DinoV2Config, DinoV2Encoder
 from pytest_wmrobust.wm import CheckpointError, WorldModel
 
 SMALL = DinoV2Config(depth=1, dim=32, heads=2)
-NAMES = {"models.vit": {"ViTPredictor": official.ViTPredictor, "Transformer": official._Transformer,
-                        "Attention": official._Attention, "FeedForward": official._FeedForward},
-         "models.proprio": {"ProprioceptiveEmbedding": official.ProprioceptiveEmbedding}}
+NAMES = {
+    "models.vit": {
+        "ViTPredictor": official.ViTPredictor,
+        "Transformer": official._Transformer,
+        "Attention": official._Attention,
+        "FeedForward": official._FeedForward,
+    },
+    "models.proprio": {"ProprioceptiveEmbedding": official.ProprioceptiveEmbedding},
+}
 
 
 @pytest.fixture
@@ -54,10 +60,19 @@ def run_folder(tmp_path, official_names, extra=None):
             p.data.normal_(0, 0.05)
     folder = tmp_path / "run"
     (folder / "checkpoints").mkdir(parents=True)
-    (folder / "hydra.yaml").write_text("env:\n  name: scene\nimg_size: 224\nframeskip: 5\nnum_hist: 3\nconcat_dim: 1\n"
-                                          "predictor:\n  heads: 2\n  dim_head: 16\n")
-    blob = {"epoch": 100, "predictor": predictor, "action_encoder": action, "proprio_encoder": proprio, "decoder": None,
-            "predictor_optimizer": torch.optim.AdamW(predictor.parameters()), **(extra or {})}
+    (folder / "hydra.yaml").write_text(
+        "env:\n  name: scene\nimg_size: 224\nframeskip: 5\nnum_hist: 3\nconcat_dim: 1\n"
+        "predictor:\n  heads: 2\n  dim_head: 16\n"
+    )
+    blob = {
+        "epoch": 100,
+        "predictor": predictor,
+        "action_encoder": action,
+        "proprio_encoder": proprio,
+        "decoder": None,
+        "predictor_optimizer": torch.optim.AdamW(predictor.parameters()),
+        **(extra or {}),
+    }
     torch.save(blob, folder / "checkpoints" / "model_latest.pth")
     torch.save(DinoV2Encoder(SMALL).state_dict(), folder / "dinov2.pth")
     return folder, predictor
@@ -88,8 +103,9 @@ def test_a_checkpoint_that_would_run_code_is_refused_by_name(tmp_path, official_
 
 
 def test_scaler_and_device_records_load_inert(tmp_path, official_names):
-    folder, _ = run_folder(tmp_path, official_names, extra={"scaler": torch.amp.GradScaler("cpu"),
-                                                            "device": torch.device("cpu")})
+    folder, _ = run_folder(
+        tmp_path, official_names, extra={"scaler": torch.amp.GradScaler("cpu"), "device": torch.device("cpu")}
+    )
     model = official.load_run_folder(folder, folder / "dinov2.pth", dinov2_cfg=SMALL)
     assert model.provenance["ignored"] == ["decoder", "device", "predictor_optimizer", "scaler"]
 
@@ -119,7 +135,7 @@ def test_missing_parts_are_named(tmp_path, official_names):
     with pytest.raises(CheckpointError, match="needs DINOv2 ViT-S/14 weights"):
         dinowm.load("scene-drawer", folder)
     (folder / "hydra.yaml").unlink()
-    with pytest.raises(CheckpointError, match="needs hydra.yaml, which is missing"):
+    with pytest.raises(CheckpointError, match=r"needs hydra\.yaml, which is missing"):
         official.load_run_folder(folder, folder / "dinov2.pth", dinov2_cfg=SMALL)
 
 
@@ -174,11 +190,17 @@ def _second_pickle(path, target):
         archive.writestr("archive/extra.pkl", pickle.dumps(_Plant(target)))
 
 
-@pytest.mark.parametrize("make, message", [
-    (_legacy_raw, "not torch's zip checkpoint format"), (_legacy_torch, "not torch's zip checkpoint format"),
-    (_legacy_sys_info, "not torch's zip checkpoint format"), (_legacy_tar, "not torch's zip checkpoint format"),
-    (_torchscript, "a TorchScript archive"), (_second_pickle, "a torch checkpoint holds one pickle, data.pkl"),
-])
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (_legacy_raw, "not torch's zip checkpoint format"),
+        (_legacy_torch, "not torch's zip checkpoint format"),
+        (_legacy_sys_info, "not torch's zip checkpoint format"),
+        (_legacy_tar, "not torch's zip checkpoint format"),
+        (_torchscript, "a TorchScript archive"),
+        (_second_pickle, "a torch checkpoint holds one pickle, data.pkl"),
+    ],
+)
 def test_no_checkpoint_container_runs_code(tmp_path, official_names, make, message):
     folder, _ = run_folder(tmp_path, official_names)
     target = tmp_path / "planted"

@@ -37,6 +37,7 @@ def test_unknown_env_name_lists_the_allowed_ones() -> None:
         envs.make("no-such-env")
 
 
+@pytest.mark.slow  # builds and renders the env
 def test_interface(env: envs.ManipEnv) -> None:
     frame = env.reset(0)
     assert frame.shape == env.frame_shape == (224, 224, 3) and frame.dtype == np.uint8
@@ -47,6 +48,7 @@ def test_interface(env: envs.ManipEnv) -> None:
     assert env.object_position().shape == ((1,) if env.name == "scene-drawer" else (3,))
 
 
+@pytest.mark.slow  # builds and renders the env
 @pytest.mark.parametrize("bad", [np.zeros(4), np.zeros((1, 5)), np.full(5, np.nan)])
 def test_bad_action_is_a_clear_error(env: envs.ManipEnv, bad: np.ndarray) -> None:
     env.reset(0)
@@ -54,6 +56,7 @@ def test_bad_action_is_a_clear_error(env: envs.ManipEnv, bad: np.ndarray) -> Non
         env.step(bad)
 
 
+@pytest.mark.slow  # builds and renders the env
 def test_frame_matches_stored_reference(env: envs.ManipEnv) -> None:
     import cv2
 
@@ -69,6 +72,7 @@ def test_frame_matches_stored_reference(env: envs.ManipEnv) -> None:
     assert np.abs(small.astype(int) - reference).mean() < 1.0
 
 
+@pytest.mark.slow  # builds and renders the env
 def test_reset_is_seeded_and_leaves_global_rng_alone(env: envs.ManipEnv) -> None:
     before = np.random.get_state()[1].copy()
     env.reset(3)
@@ -81,6 +85,7 @@ def test_reset_is_seeded_and_leaves_global_rng_alone(env: envs.ManipEnv) -> None
     assert np.array_equal(np.random.get_state()[1], before)
 
 
+@pytest.mark.slow  # builds and renders the env
 def test_restore_and_render_is_identical_every_time(env: envs.ManipEnv) -> None:
     env.reset(1)
     live = [env.step(a) for a in ACTIONS]
@@ -94,6 +99,7 @@ def test_restore_and_render_is_identical_every_time(env: envs.ManipEnv) -> None:
     assert not np.array_equal(frames[2], live[-1])
 
 
+@pytest.mark.slow  # builds and renders the env
 def test_restored_state_continues_bit_identically(env: envs.ManipEnv) -> None:
     env.reset(2)
     rng = np.random.default_rng(0)
@@ -106,9 +112,10 @@ def test_restored_state_continues_bit_identically(env: envs.ManipEnv) -> None:
     env.reset_to(state)
     replayed = [env.step(a) for a in actions]
     assert env.get_state() == live_end
-    assert all(np.array_equal(a, b) for a, b in zip(live, replayed))
+    assert all(np.array_equal(a, b) for a, b in zip(live, replayed, strict=True))
 
 
+@pytest.mark.slow  # builds and renders the env
 def test_success_and_terminal_error(env: envs.ManipEnv) -> None:
     env.reset(0)
     state = env.get_state()
@@ -140,6 +147,7 @@ def _run_oracle(env: envs.ManipEnv, rng: int, kind: str = "markov") -> int:
     return steps
 
 
+@pytest.mark.slow  # builds and renders the env
 @pytest.mark.parametrize("kind", ["markov", "plan"])
 def test_oracle_opens_and_closes_the_drawer(kind: str) -> None:
     env = envs.make("scene-drawer", seed=5)
@@ -152,6 +160,7 @@ def test_oracle_opens_and_closes_the_drawer(kind: str) -> None:
     env.close()
 
 
+@pytest.mark.slow  # builds and renders the env
 def test_oracle_moves_the_cube_to_its_target() -> None:
     env = envs.make("cube", seed=2)
     target = env.target()
@@ -161,6 +170,7 @@ def test_oracle_moves_the_cube_to_its_target() -> None:
     env.close()
 
 
+@pytest.mark.slow  # builds and renders the env
 def test_physics_identical_with_simplified_meshes() -> None:
     fast = envs.make("scene-drawer", envs.FAST, seed=4)
     full = envs.make("scene-drawer", replace(envs.FAST, mesh_ratio=1.0), seed=4)
@@ -174,6 +184,7 @@ def test_physics_identical_with_simplified_meshes() -> None:
     full.close()
 
 
+@pytest.mark.slow  # builds and renders the env
 def test_state_arrays_round_trip(env: envs.ManipEnv, tmp_path: Path) -> None:
     env.reset(0)
     a = env.get_state()
@@ -183,7 +194,7 @@ def test_state_arrays_round_trip(env: envs.ManipEnv, tmp_path: Path) -> None:
     with np.load(tmp_path / "s.npz") as npz:
         assert envs.EnvState.from_arrays(npz, "start_") == a
         assert envs.EnvState.unstack(npz, "many_") == [a, b]
-    with pytest.raises(ValueError, match="state.qpos"):
+    with pytest.raises(ValueError, match=r"state\.qpos"):
         env.reset_to(replace(a, qpos=a.qpos[:-1]))
 
 
@@ -202,7 +213,9 @@ def test_decimator_and_mesh_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
     assert all(np.all(small_f[:, i] != small_f[:, (i + 1) % 3]) for i in range(3))  # no degenerate faces
     assert np.abs(np.linalg.norm(small_v, axis=1) - 1).max() < 0.1  # still the unit sphere
     monkeypatch.setenv("WMROBUST_CACHE", str(tmp_path))
-    obj = "".join(f"v {x} {y} {z}\n" for x, y, z in vertices) + "".join(f"f {a+1} {b+1} {c+1}\n" for a, b, c in faces)
+    obj = "".join(f"v {x} {y} {z}\n" for x, y, z in vertices) + "".join(
+        f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in faces
+    )
     first = simplified_obj(obj.encode(), ".obj", 0.1)
     assert len(list((tmp_path / "meshes").glob("*.obj"))) == 1
     assert simplified_obj(obj.encode(), ".obj", 0.1) == first
@@ -224,8 +237,14 @@ def test_no_gl_backend_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None
     with pytest.raises(envs.RenderBackendError) as err:
         envs.make("cube")
     message = str(err.value)
-    for expected in ["MUJOCO_GL=egl", "MUJOCO_GL=osmesa", "libEGL.so.1: cannot open", "libOSMesa.so.8",
-                     "libegl1 libegl-mesa0 libgl1-mesa-dri", "libosmesa6"]:
+    for expected in [
+        "MUJOCO_GL=egl",
+        "MUJOCO_GL=osmesa",
+        "libEGL.so.1: cannot open",
+        "libOSMesa.so.8",
+        "libegl1 libegl-mesa0 libgl1-mesa-dri",
+        "libosmesa6",
+    ]:
         assert expected in message
 
 

@@ -23,8 +23,10 @@ def test_the_shipped_run_decides_every_finding_it_measures(report):
     undecided = [c for c in found if c.holds is None]
     assert all(c.here.startswith(("not measured", "not in this report")) for c in undecided)  # said, never guessed
     held = sum(c.holds is True for c in found)
-    assert (f"**{held} of 20 paper findings hold** ({20 - len(undecided) - held} do not hold, {len(undecided)} not "
-            "measured)") in findings.markdown(report, "x")
+    assert (
+        f"**{held} of 20 paper findings hold** ({20 - len(undecided) - held} do not hold, {len(undecided)} not "
+        "measured)"
+    ) in findings.markdown(report, "x")
 
 
 def test_every_finding_is_decided_on_a_current_report():
@@ -38,8 +40,10 @@ def test_a_finding_that_fails_is_said_plainly(report):
     worse["conditions"]["delay_5"]["stages"]["internal"]["residual"] = 9.0  # delay_5 now persists further
     claim = next(c for c in findings.claims(worse) if c.claim.startswith("Delay-10 exceeds Delay-5"))
     assert claim.holds is False and "D5/Dcontext 9 -> " in claim.here
-    assert "| Delay-10 exceeds Delay-5 at every internal stage. | Stage 2 0.326 -> 0.705; median rank 32 -> 89.5 |" \
+    assert (
+        "| Delay-10 exceeds Delay-5 at every internal stage. | Stage 2 0.326 -> 0.705; median rank 32 -> 89.5 |"
         in findings.markdown(worse, "x")
+    )
     assert "**does not hold**" in findings.markdown(worse, "x")
 
 

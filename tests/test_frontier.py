@@ -48,7 +48,7 @@ def test_bisection_brackets_the_breaking_point_within_its_precision(breaks_at, s
     found = frontier.search(sev, evaluate, steps)
     for f in found.values():
         assert sev.of({"gain": f.last_pass_value}) < breaks_at <= sev.of({"gain": f.breaking_value})
-        assert f.breaking_severity - sev.of({"gain": f.last_pass_value}) <= 2.0 ** -steps + 1e-12
+        assert f.breaking_severity - sev.of({"gain": f.last_pass_value}) <= 2.0**-steps + 1e-12
         assert f.precision == pytest.approx(abs(f.breaking_value - f.last_pass_value) / 2)
     assert len(calls) <= steps + 3  # identity, most severe, the paper's setting, then one per step (shared by stages)
 
@@ -74,7 +74,7 @@ def test_sweep_and_bisection_agree_on_a_step():
     evaluate, _ = step_response(sev, 0.4)
     first_fail = next(s for s, checks in frontier.sweep(sev, evaluate, 65) if not checks["representation"].passed)
     found = frontier.search(sev, evaluate, steps=6)["representation"]
-    assert abs(found.breaking_severity - first_fail) <= 2.0 ** -6
+    assert abs(found.breaking_severity - first_fail) <= 2.0**-6
 
 
 def test_the_figure_is_a_png():

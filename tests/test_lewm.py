@@ -68,7 +68,7 @@ def test_sigreg_is_small_for_gaussian_and_large_for_collapsed_embeddings():
 
 
 def test_bad_frames_are_clear(model):
-    with pytest.raises(ValueError, match="lewm.encode expects uint8 frames"):
+    with pytest.raises(ValueError, match=r"lewm\.encode expects uint8 frames"):
         model.encode(frames(1, 3).astype(np.float32), None)
     with pytest.raises(ValueError, match=r"\(B, T, H, W, 3\)"):
         model.encode(frames(1, 3)[0], None)
@@ -84,7 +84,9 @@ def test_checkpoint_round_trip_and_planning(model, tmp_path):
     assert path.stat().st_size < 0.6 * sum(p.numel() * 4 for p in model.parameters())
     assert loaded.provenance == {"note": "test"}
     assert load_model("lewm", "any", path).digest == loaded.digest
-    plan = CEMPlanner(loaded, CEMSettings(samples=16, elites=4, iterations=2)).plan(z, torch.zeros(1, 2, 25), z[:, -1], 0)
+    plan = CEMPlanner(loaded, CEMSettings(samples=16, elites=4, iterations=2)).plan(
+        z, torch.zeros(1, 2, 25), z[:, -1], 0
+    )
     assert plan.actions.shape == (5, 25)
 
 
@@ -94,7 +96,9 @@ def test_dinowm_file_is_refused_by_name(tmp_path):
     from pytest_wmrobust.models.dinowm.model import DinoWM
 
     path = save_dinowm(DinoWM(DinoWMConfig(encoder_depth=1, predictor_depth=1)), tmp_path / "d.pt", {})
-    with pytest.raises(CheckpointError, match="expected a 'pytest-wmrobust/lewm' checkpoint, found format 'pytest-wmrobust/dinowm'"):
+    with pytest.raises(
+        CheckpointError, match="expected a 'pytest-wmrobust/lewm' checkpoint, found format 'pytest-wmrobust/dinowm'"
+    ):
         load_checkpoint(path)
     with pytest.raises(CheckpointError, match="no shipped lewm weights for env 'nowhere'"):
         load(env="nowhere")
@@ -122,7 +126,7 @@ def test_stable_worldmodel_folder_loads_when_shapes_match(model, tmp_path):
 
 
 def test_stable_worldmodel_folder_errors_name_what_differs(model, tmp_path):
-    with pytest.raises(CheckpointError, match="needs weights.pt, which is missing"):
+    with pytest.raises(CheckpointError, match=r"needs weights\.pt, which is missing"):
         (tmp_path / "empty").mkdir()
         (tmp_path / "empty" / "config.json").write_text("{}")
         load_checkpoint(tmp_path / "empty")
@@ -130,5 +134,8 @@ def test_stable_worldmodel_folder_errors_name_what_differs(model, tmp_path):
         load_checkpoint(swm_folder(tmp_path, model, config={**CFG.to_dict(), "num_layers": 6}))
     with pytest.raises(CheckpointError, match=r"missing \['encoder.cls'\]"):
         load_checkpoint(swm_folder(tmp_path, model, drop="encoder.cls"))
-    with pytest.raises(CheckpointError, match=r"encoder_dim=48.*shape mismatches \['encoder.blocks.0.attn.proj.bias: expected \(48,\), found \(96,\)'"):
+    with pytest.raises(
+        CheckpointError,
+        match=r"encoder_dim=48.*shape mismatches \['encoder.blocks.0.attn.proj.bias: expected \(48,\), found \(96,\)'",
+    ):
         load_checkpoint(swm_folder(tmp_path, model, config={**CFG.to_dict(), "encoder_dim": 48}))

@@ -24,6 +24,16 @@ def test_the_board_counts_unique_episodes_and_says_when_a_condition_is_done():
     assert lines[-1].startswith("wmrobust: 4/4 episodes (100%), low_light 2/2 done") and "left" not in lines[-1]
 
 
+def test_a_condition_run_on_a_subset_corrects_the_total():
+    """The cube suite degrades only the clean-solved tasks: its first episode shrinks the total."""
+    lines = []
+    board = Board(total=2 * (1 + 1), write=lines.append, every=0.01, tasks=2)  # 2 tasks, clean + one condition
+    board.update(event("clean", "t0"))
+    board.update(event("clean", "t1"))
+    board.update(event("degraded", "t0", "low_light") | {"of": 1})  # only t0 was solved clean
+    assert board.total == 3 and lines[-1].startswith("wmrobust: 3/3 episodes (100%), low_light 1/1 done")
+
+
 def test_events_from_another_process_reach_the_board_over_the_channel():
     got = threading.Event()
     lines = []
@@ -35,11 +45,13 @@ def test_events_from_another_process_reach_the_board_over_the_channel():
 
     server = Server(Board(total=3, write=write, every=0.01))
     try:
-        code = ("import sys; from pytest_wmrobust.live import Sender\n"
-                f"send = Sender(({server.address[0]!r}, {server.address[1]!r}))\n"
-                "for t in ('t0', 't1', 't2'):\n"
-                "    send({'model': 'm', 'kind': 'clean', 'condition': None, 'task': t, 'of': 3, 'computed': True})\n"
-                "assert not send.failed\n")
+        code = (
+            "import sys; from pytest_wmrobust.live import Sender\n"
+            f"send = Sender(({server.address[0]!r}, {server.address[1]!r}))\n"
+            "for t in ('t0', 't1', 't2'):\n"
+            "    send({'model': 'm', 'kind': 'clean', 'condition': None, 'task': t, 'of': 3, 'computed': True})\n"
+            "assert not send.failed\n"
+        )
         subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
         assert got.wait(30), lines
     finally:

@@ -29,7 +29,10 @@ class PointMass:
         return x
 
 
-def setup(settings=CEMSettings(samples=64, elites=8, iterations=12)):
+SETTINGS = CEMSettings(samples=64, elites=8, iterations=12)
+
+
+def setup(settings=SETTINGS):
     planner = CEMPlanner(PointMass(), settings)
     context = torch.zeros(1, 3, 2)
     goal = torch.tensor([[0.8, -0.5]])
@@ -37,14 +40,25 @@ def setup(settings=CEMSettings(samples=64, elites=8, iterations=12)):
 
 
 def test_paper_settings_are_the_default():
-    assert CEMSettings().to_dict() == {"samples": 300, "elites": 30, "iterations": 30, "horizon": 5, "init_std": 1.0,
-                                       "execute": 5}
+    assert CEMSettings().to_dict() == {
+        "samples": 300,
+        "elites": 30,
+        "iterations": 30,
+        "horizon": 5,
+        "init_std": 1.0,
+        "execute": 5,
+    }
     assert PROFILES["paper"] == CEMSettings() and PROFILES["cpu"].iterations < 30
 
 
-@pytest.mark.parametrize("kwargs, message", [({"samples": 0}, "samples=0 must be positive"),
-                                             ({"elites": 400}, "elites=400 exceeds samples=300"),
-                                             ({"execute": 6}, "execute=6 exceeds horizon=5")])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"samples": 0}, "samples=0 must be positive"),
+        ({"elites": 400}, "elites=400 exceeds samples=300"),
+        ({"execute": 6}, "execute=6 exceeds horizon=5"),
+    ],
+)
 def test_bad_settings_are_clear(kwargs, message):
     with pytest.raises(ValueError, match=message):
         CEMSettings(**kwargs)

@@ -1,5 +1,7 @@
 """The plugin through real pytest runs (pytester): options, inertness, usage errors."""
 
+import importlib
+
 import pytest
 
 from pytest_wmrobust import registry
@@ -7,8 +9,9 @@ from pytest_wmrobust import registry
 
 def test_help_lists_the_option_group(pytester):
     result = pytester.runpytest("--help")
-    result.stdout.fnmatch_lines(["world-model sensing robustness (pytest-wmrobust):", "*--wm=MODEL*", "*--suite=NAME*",
-                                 "*--wm-seed=N*"])
+    result.stdout.fnmatch_lines(
+        ["world-model sensing robustness (pytest-wmrobust):", "*--wm=MODEL*", "*--suite=NAME*", "*--wm-seed=N*"]
+    )
     result.stdout.fnmatch_lines(["*wm_seed (string):*default for --wm-seed*"])
 
 
@@ -35,15 +38,24 @@ def test_inert_without_wm(pytester):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--wm=nosuchmodel"], "*--wm: unknown world model 'nosuchmodel'; allowed: dinowm, lewm, or 'package.module:factory'*"),
+        (
+            ["--wm=nosuchmodel"],
+            "*--wm: unknown world model 'nosuchmodel'; allowed: dinowm, lewm, or 'package.module:factory'*",
+        ),
         (["--wm=dinowm", "--suite=nosuchsuite"], "*--suite: unknown suite 'nosuchsuite'; allowed: *"),
         (["--wm=dinowm", "--wm-seed=minus"], "*--wm-seed: seed must be a non-negative integer, got 'minus'*"),
         (["--suite=sensing"], "*--suite=sensing needs --wm to name the world model under test*"),
         (["--wm=dinowm,dinowm"], "*--wm: --wm=dinowm,dinowm: a model is named twice*"),
         (["--wm=dinowm", "--wm-tasks=3,3"], "*--wm-tasks: --wm-tasks '3,3' names a task twice*"),
-        (["--wm=dinowm", "--wm-tasks=3,50"], "*--wm-tasks: task number(s) [[]50[]] out of range; the scene-drawer set has 0..49*"),
+        (
+            ["--wm=dinowm", "--wm-tasks=3,50"],
+            "*--wm-tasks: task number(s) [[]50[]] out of range; the scene-drawer set has 0..49*",
+        ),
         (["--wm=dinowm,lewm", "--wm-checkpoint=x.pt"], "*--wm-checkpoint names one model's weights*"),
-        (["--wm=dinowm", "--wm-fuzz-profile=slow"], "*--wm-fuzz-profile: unknown fuzz profile 'slow'; allowed: quick, thorough*"),
+        (
+            ["--wm=dinowm", "--wm-fuzz-profile=slow"],
+            "*--wm-fuzz-profile: unknown fuzz profile 'slow'; allowed: quick, thorough*",
+        ),
     ],
 )
 def test_bad_values_are_usage_errors(pytester, args, message):
@@ -79,12 +91,28 @@ def test_bad_ini_value_names_the_ini_option(pytester):
 
 @pytest.mark.slow
 def test_user_model_factory_path_is_accepted(pytester):
-    pytester.makepyfile(test_show=SHOW_SETTINGS, mymodels="""
+    """``--wm=module:factory`` calls the user's factory with the run's env, checkpoint and device."""
+    pytester.makepyfile(
+        test_show=SHOW_SETTINGS,
+        mymodels="""
 from pytest_wmrobust.wm import load_model
 
 def build(env, checkpoint, device):
-    return load_model("dinowm", env, checkpoint, device)
-""")
+    print(f"BUILD env={env} checkpoint={checkpoint} device={device}")
+    return load_model("lewm", env, checkpoint, device)
+""",
+    )
     pytester.syspathinsert()
-    pytester.runpytest_subprocess("-s", "--wm=mymodels:build").stdout.fnmatch_lines(["*wm='mymodels:build'*", "*1 passed*"])
-    assert registry.model_factory("dinowm") == "pytest_wmrobust.models.dinowm:load"
+    result = pytester.runpytest_subprocess("-s", "--wm=mymodels:build", "--wm-env=cube")
+    result.stdout.fnmatch_lines(["BUILD env=cube checkpoint=None device=cpu", "*wm='mymodels:build'*", "*1 passed*"])
+
+
+def test_builtin_model_names_resolve_to_the_packages_loaders():
+    """What ``--wm=dinowm`` / ``--wm=lewm`` load: each name's ``module:factory`` is that model package's ``load``."""
+    from pytest_wmrobust.models import dinowm, lewm
+
+    loaders = {}
+    for name in registry.BUILTIN_MODELS:
+        module, _, factory = registry.model_factory(name).partition(":")
+        loaders[name] = getattr(importlib.import_module(module), factory)
+    assert loaders == {"dinowm": dinowm.load, "lewm": lewm.load}

@@ -15,11 +15,17 @@ from pytest_wmrobust.settings import RunSettings
 EXAMPLE_REPORT = Path(__file__).resolve().parents[1] / "docs" / "example-report" / "report.json"
 
 
-@pytest.mark.parametrize("args, ini, message", [
-    (["--wm=dinowm", "--wm-render=pretty"], "", "*--wm-render: unknown render 'pretty'; allowed: fast, ogbench*"),
-    (["--wm=dinowm"], "[pytest]\nwm_render = OGBench\n",
-     "*ini option 'wm_render': unknown render 'OGBench'; allowed: fast, ogbench*"),
-])
+@pytest.mark.parametrize(
+    "args, ini, message",
+    [
+        (["--wm=dinowm", "--wm-render=pretty"], "", "*--wm-render: unknown render 'pretty'; allowed: fast, ogbench*"),
+        (
+            ["--wm=dinowm"],
+            "[pytest]\nwm_render = OGBench\n",
+            "*ini option 'wm_render': unknown render 'OGBench'; allowed: fast, ogbench*",
+        ),
+    ],
+)
 def test_unknown_render_is_a_usage_error(pytester, args, ini, message):
     if ini:
         pytester.makeini(ini)
@@ -50,7 +56,10 @@ def test_stack_records_differ_between_renders_and_fast_is_todays():
 def test_run_settings_carry_the_render_to_the_numerics(tmp_path):
     from pytest_wmrobust.session import WmSession
 
-    made = {r: WmSession(RunSettings(wm="dinowm", suite=None, seed=0, render=r), tmp_path).numerics for r in registry.RENDERS}
+    made = {
+        r: WmSession(RunSettings(wm="dinowm", suite=None, seed=0, render=r), tmp_path).numerics
+        for r in registry.RENDERS
+    }
     assert made["fast"] == stack.numerics("cpu", "fp32") and made["ogbench"] == stack.numerics("cpu", "fp32", "ogbench")
 
 
@@ -63,8 +72,10 @@ def test_sidecar_builder_matches_fresh_renders(tmp_path):
     assert built.taskset_version == taskset.version and built.simulator == stack.simulator("ogbench")
     env = envs.make("cube", envs.OGBENCH_DEFAULT)
     try:
-        fresh = {t.id: (tasks.frame_sha(env.reset_to(t.start_state)), tasks.frame_sha(env.reset_to(t.goal_state)))
-                 for t in picked}
+        fresh = {
+            t.id: (tasks.frame_sha(env.reset_to(t.start_state)), tasks.frame_sha(env.reset_to(t.goal_state)))
+            for t in picked
+        }
     finally:
         env.close()
     assert {t: (built.start[t], built.goal[t]) for t in built.start} == fresh
@@ -73,8 +84,9 @@ def test_sidecar_builder_matches_fresh_renders(tmp_path):
     assert len(shipped.start) == len(taskset) and all(shipped.start[t] == built.start[t] for t in built.start)
     # the same builder in the fast render reproduces the digests the task set itself stores
     fast = frame_digests.render_digests(taskset, "fast", picked)
-    assert [(r["start_frame_sha"], r["goal_frame_sha"]) for r in fast] == [(t.start_frame_sha, t.goal_frame_sha)
-                                                                          for t in picked]
+    assert [(r["start_frame_sha"], r["goal_frame_sha"]) for r in fast] == [
+        (t.start_frame_sha, t.goal_frame_sha) for t in picked
+    ]
 
 
 def _ogbench_run(allow_drift=False):
@@ -85,19 +97,28 @@ def test_missing_or_foreign_sidecar_is_an_error_that_says_how_to_build_it(tmp_pa
     taskset, sidecar = tasks.load("cube"), tmp_path / "cube.ogbench-frames.json"
     shipped = json.loads(frame_digests.sidecar_path("cube", "ogbench").read_text())
     monkeypatch.setattr(frame_digests, "sidecar_path", lambda env, render: sidecar)
-    with pytest.raises(preflight.PreflightError, match=r"--wm-render ogbench: cube task set: no ogbench frame digests "
-                       r".*cube.ogbench-frames.json does not exist\); build them with python -m pytest_wmrobust.tasks "
-                       r"frames --env cube --render ogbench; or pass --wm-allow-drift"):
+    with pytest.raises(
+        preflight.PreflightError,
+        match=r"--wm-render ogbench: cube task set: no ogbench frame digests "
+        r".*cube.ogbench-frames.json does not exist\); build them with python -m pytest_wmrobust.tasks "
+        r"frames --env cube --render ogbench; or pass --wm-allow-drift",
+    ):
         preflight.simulator(_ogbench_run(), taskset, taskset.tasks[:1])
     drift = preflight.simulator(_ogbench_run(allow_drift=True), taskset, taskset.tasks[:1])
     assert drift["summary"].startswith("start frames not checked") and drift["run_stack"] == stack.simulator("ogbench")
     sidecar.write_text(json.dumps(shipped | {"taskset_version": "0" * 64}))
-    with pytest.raises(preflight.PreflightError, match=r"digests of another task set or render: taskset_version "
-                       rf"'0{{64}}' \(wanted '{taskset.version}'\); build them with"):
+    with pytest.raises(
+        preflight.PreflightError,
+        match=r"digests of another task set or render: taskset_version "
+        rf"'0{{64}}' \(wanted '{taskset.version}'\); build them with",
+    ):
         preflight.simulator(_ogbench_run(), taskset, taskset.tasks[:1])
     sidecar.write_text(json.dumps(shipped | {"tasks": shipped["tasks"][1:]}))
-    with pytest.raises(preflight.PreflightError, match=r"its ogbench frame digests lack 1 of the run's tasks \(first: "
-                       r"cube-000\); rebuild them with python -m pytest_wmrobust.tasks frames --env cube"):
+    with pytest.raises(
+        preflight.PreflightError,
+        match=r"its ogbench frame digests lack 1 of the run's tasks \(first: "
+        r"cube-000\); rebuild them with python -m pytest_wmrobust.tasks frames --env cube",
+    ):
         preflight.simulator(_ogbench_run(), taskset, taskset.tasks[:1])
     sidecar.write_text("{not json")
     with pytest.raises(preflight.PreflightError, match=r"cube.ogbench-frames.json: not a frame-digest file"):
@@ -111,17 +132,29 @@ def checkpoint(tmp_path_factory):
     from pytest_wmrobust.models.dinowm.model import DinoWM
 
     torch.manual_seed(0)
-    return save_checkpoint(DinoWM(DinoWMConfig(proprio_dim=6, encoder_depth=1, predictor_depth=1)),
-                           tmp_path_factory.mktemp("ckpt") / "random.pt", {"note": "random weights for plumbing tests"})
+    return save_checkpoint(
+        DinoWM(DinoWMConfig(proprio_dim=6, encoder_depth=1, predictor_depth=1)),
+        tmp_path_factory.mktemp("ckpt") / "random.pt",
+        {"note": "random weights for plumbing tests"},
+    )
 
 
 def run(pytester, checkpoint, *extra):
     return pytester.runpytest_subprocess(
-        "-p", "no:cacheprovider", "--wm=dinowm", "--suite=sensing", f"--wm-checkpoint={checkpoint}", "--wm-tasks=1",
-        "--wm-conditions=low_light", "--wm-profile=smoke", "--wm-cache=cache", *extra)
+        "-p",
+        "no:cacheprovider",
+        "--wm=dinowm",
+        "--suite=sensing",
+        f"--wm-checkpoint={checkpoint}",
+        "--wm-tasks=1",
+        "--wm-conditions=low_light",
+        "--wm-profile=smoke",
+        "--wm-cache=cache",
+        *extra,
+    )
 
 
-TAMPER = '''
+TAMPER = """
 import json
 from pathlib import Path
 
@@ -132,7 +165,7 @@ record = json.loads(tasks.shipped_path("scene-drawer").with_suffix(".ogbench-fra
 record["tasks"][0]["start_frame_sha"] = "0" * 64  # a tampered digest
 Path("tampered.json").write_text(json.dumps(record))
 fd.sidecar_path = lambda env, render: Path("tampered.json").resolve()
-'''
+"""
 
 
 @pytest.mark.slow
@@ -140,24 +173,33 @@ def test_tampered_sidecar_digest_stops_the_run(pytester, checkpoint):
     pytester.makeconftest(TAMPER)
     result = run(pytester, checkpoint, "--wm-render=ogbench")
     assert result.ret == pytest.ExitCode.USAGE_ERROR, result.stdout.str()[-2000:] + result.stderr.str()[-2000:]
-    result.stderr.fnmatch_lines([("*scene-drawer task set, --wm-render ogbench: 1 of 1 start frames render differently "
-                                  "(first: scene-drawer-000); ogbench digests made with mujoco *shadows*True*"
-                                  "rebuild its ogbench frame digests on this one (python -m pytest_wmrobust.tasks frames "
-                                  "--env scene-drawer --render ogbench), or pass --wm-allow-drift*")])
+    result.stderr.fnmatch_lines(
+        [
+            (
+                "*scene-drawer task set, --wm-render ogbench: 1 of 1 start frames render differently "
+                "(first: scene-drawer-000); ogbench digests made with mujoco *shadows*True*"
+                "rebuild its ogbench frame digests on this one (python -m pytest_wmrobust.tasks frames "
+                "--env scene-drawer --render ogbench), or pass --wm-allow-drift*"
+            )
+        ]
+    )
     assert "Traceback" not in result.stderr.str()
     assert not list((pytester.path / "cache").glob("clean/*.json"))  # nothing was planned
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not os.environ.get("WMROBUST_LONG"), reason="about 8 minutes (the first ogbench run renders the "
-                    "whole task set's pre-rolls for d_step, 1,550 frames at ~0.2 s); WMROBUST_LONG=1 runs it")
-def test_ogbench_run_records_its_render_and_keys_its_cache_apart(pytester, checkpoint):
+@pytest.mark.skipif(
+    not os.environ.get("WMROBUST_LONG"),
+    reason="about 8 minutes (the first ogbench run renders the "
+    "whole task set's pre-rolls for d_step, 1,550 frames at ~0.2 s); WMROBUST_LONG=1 runs it",
+)
+def test_ogbench_run_records_its_render_and_keys_its_cache_apart(pytester, checkpoint, run_follows_report):
     """Real runs; the ogbench one renders the whole task set's pre-rolls for d_step (~1550 frames, minutes)."""
     ogbench = run(pytester, checkpoint, "--wm-render=ogbench", "--wm-report=ogbench")
-    assert ogbench.ret in (pytest.ExitCode.OK, pytest.ExitCode.TESTS_FAILED), ogbench.stderr.str()[-2000:]
     fast = run(pytester, checkpoint, "--wm-report=fast")  # same cache: nothing of the ogbench run may be reused
-    assert fast.ret in (pytest.ExitCode.OK, pytest.ExitCode.TESTS_FAILED), fast.stderr.str()[-2000:]
     a, b = (json.loads((pytester.path / name / "report.json").read_text()) for name in ("ogbench", "fast"))
+    run_follows_report(ogbench, a)
+    run_follows_report(fast, b)
     assert (a["render"], b["render"]) == ("ogbench", "fast")
     assert a["numerics"]["simulator"]["render"] == asdict(envs.OGBENCH_DEFAULT)
     assert b["numerics"] == stack.numerics("cpu", "fp32") != a["numerics"]

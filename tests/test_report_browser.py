@@ -26,8 +26,12 @@ def test_report_html_renders_its_figure_in_chromium(tmp_path):
     data = json.loads((ROOT / "docs" / "example-report" / "report.json").read_text())
     (folder / "report.html").write_text(report.html(data))
     shot = tmp_path / "shot.png"
-    subprocess.run([str(ROOT / "scripts" / "screenshot-report"), str(folder), str(shot)], check=True, timeout=120,
-                   env=os.environ | {"HEIGHT": "900"})
+    subprocess.run(
+        [str(ROOT / "scripts" / "screenshot-report"), str(folder), str(shot)],
+        check=True,
+        timeout=120,
+        env=os.environ | {"HEIGHT": "900"},
+    )
     import cv2
 
     pixels = cv2.imread(str(shot))[:, :, ::-1].reshape(-1, 3).astype(int)

@@ -26,20 +26,29 @@ def differences(old, new, where=""):
             return [f"{where}: keys {sorted(set(old) ^ set(new))}"]
         return [d for k in old if k != "plan_seconds" for d in differences(old[k], new[k], f"{where}.{k}")]
     if isinstance(old, float) or isinstance(new, float):
-        same = (math.isnan(old) and math.isnan(new)) if old != old or new != new else math.isclose(old, new, abs_tol=1e-6)
+        same = (
+            (math.isnan(old) and math.isnan(new)) if old != old or new != new else math.isclose(old, new, abs_tol=1e-6)
+        )
         return [] if same else [f"{where}: committed {old!r}, now {new!r}"]
     return [] if old == new else [f"{where}: committed {old!r}, now {new!r}"]
 
 
-def test_the_committed_example_report_reproduces(pytester):
+def test_the_committed_example_report_reproduces(pytester, run_follows_report):
     committed = json.loads(REPORT.read_text())
     assert committed["numerics"] == stack.numerics("cpu", "fp32"), "this install is not the stack of requirements.lock"
     result = pytester.runpytest_subprocess(
-        "-p", "no:cacheprovider", "--wm=dinowm", "--suite=sensing", f"--wm-profile={committed['profile']}",
-        f"--wm-seed={committed['seed']}", f"--wm-tasks={','.join(map(str, TASKS))}",
-        f"--wm-conditions={','.join(CONDITIONS)}", "--wm-report=out")
-    assert result.ret in (pytest.ExitCode.OK, pytest.ExitCode.TESTS_FAILED), result.stderr.str()[-2000:]
+        "-p",
+        "no:cacheprovider",
+        "--wm=dinowm",
+        "--suite=sensing",
+        f"--wm-profile={committed['profile']}",
+        f"--wm-seed={committed['seed']}",
+        f"--wm-tasks={','.join(map(str, TASKS))}",
+        f"--wm-conditions={','.join(CONDITIONS)}",
+        "--wm-report=out",
+    )
     new = json.loads((pytester.path / "out" / "report.json").read_text())
+    run_follows_report(result, new)
     assert new["numerics"] == committed["numerics"] and new["taskset"]["version"] == committed["taskset"]["version"]
     found = differences(committed["d_step"], new["d_step"], "d_step")  # whole task set: the subset does not matter
     for name in CONDITIONS:

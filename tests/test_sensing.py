@@ -1,5 +1,7 @@
 """The sensing stream: window spacing and clamping, temporal semantics, exposure, determinism."""
 
+from itertools import pairwise
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -37,9 +39,16 @@ def test_clean_window_is_spaced_by_frameskip_and_clamped():
     assert SensingStream(None, seed=0, history=4, frameskip=2).clean_indices(9) == (3, 5, 7, 9)
 
 
-@pytest.mark.parametrize("name, neutral", [("frame_loss", {"p": 0.0}), ("substitution_prior", {"p": 0.0}),
-                                           ("substitution_current", {"p": 0.0}), ("delay_5", {"steps": 0}),
-                                           ("delay_10", {"steps": 0})])
+@pytest.mark.parametrize(
+    "name, neutral",
+    [
+        ("frame_loss", {"p": 0.0}),
+        ("substitution_prior", {"p": 0.0}),
+        ("substitution_current", {"p": 0.0}),
+        ("delay_5", {"steps": 0}),
+        ("delay_10", {"steps": 0}),
+    ],
+)
 @given(n=st.integers(1, 80), seed=st.integers(0, 2**32))
 def test_neutral_temporal_setting_is_identity(name, neutral, n, seed):
     degraded, clean = stream(name, n=n, seed=seed, **neutral), stream(None, n=n, seed=seed)
@@ -65,7 +74,7 @@ def test_frame_loss_never_delivers_a_frame_newer_than_t(p, seed, n):
     delivered = [episode.delivered(t) for t in range(n)]
     assert delivered[0] == 0
     assert all(0 <= d <= t for t, d in enumerate(delivered))
-    assert all(a <= b for a, b in zip(delivered, delivered[1:]))  # never goes back in time
+    assert all(a <= b for a, b in pairwise(delivered))  # never goes back in time
     assert all(episode.dropped(t) == (delivered[t] != t) for t in range(n))
 
 
@@ -92,7 +101,9 @@ def test_substitutions_touch_only_their_entry(n, seed):
     current = stream("substitution_current", n=n, seed=seed).window()
     a, b, c = clean.indices
     assert prior.indices == (a, a, c) and current.indices == (a, b, b)
-    assert np.array_equal(prior.frames[[0, 2]], clean.frames[[0, 2]]) and np.array_equal(prior.frames[1], clean.frames[0])
+    assert np.array_equal(prior.frames[[0, 2]], clean.frames[[0, 2]]) and np.array_equal(
+        prior.frames[1], clean.frames[0]
+    )
     assert np.array_equal(current.frames[:2], clean.frames[:2]) and np.array_equal(current.frames[2], clean.frames[1])
 
 
@@ -122,7 +133,7 @@ def test_exposure_ledger_counts_consumed_windows():
         s.push(tagged_frames(t + 1)[t], proprio(t + 1)[t])
     e = s.exposure()
     assert e.kind == "dropped" and e.calls == 6 and len(e.windows) == 6
-    corrupted = [sum(i != c for i, c in zip(ind, cl)) for _, ind, cl in e.windows]
+    corrupted = [sum(i != c for i, c in zip(ind, cl, strict=True)) for _, ind, cl in e.windows]
     assert e.entries_corrupted == sum(corrupted) and e.calls_exposed == sum(x > 0 for x in corrupted)
     assert e.calls_latest == sum(ind[-1] != cl[-1] for _, ind, cl in e.windows)
     assert e.to_dict()["calls"] == 6
@@ -145,7 +156,7 @@ def test_same_seed_condition_and_task_same_windows(cond, seed, task):
         s.prefill(np.random.default_rng(1).integers(0, 256, (45, 16, 16, 3), dtype=np.uint8))
         return [s.window() for _ in range(3)]
 
-    for a, b in zip(run(), run()):
+    for a, b in zip(run(), run(), strict=True):
         assert a.indices == b.indices and np.array_equal(a.frames, b.frames)
 
 
@@ -201,8 +212,16 @@ def test_same_windows_in_another_process():
     import subprocess
     import sys
 
-    runs = {subprocess.run([sys.executable, "-c", DIGEST], capture_output=True, text=True, check=True,
-                           env={"PYTHONHASHSEED": str(seed), "PATH": "/usr/bin:/bin"}).stdout for seed in (1, 2)}
+    runs = {
+        subprocess.run(
+            [sys.executable, "-c", DIGEST],
+            capture_output=True,
+            text=True,
+            check=True,
+            env={"PYTHONHASHSEED": str(seed), "PATH": "/usr/bin:/bin"},
+        ).stdout
+        for seed in (1, 2)
+    }
     assert len(runs) == 1 and len(runs.pop().strip()) == 64
 
 
@@ -223,7 +242,7 @@ def test_first_window_is_clean_with_probability_one_minus_p():
 
 
 def test_bad_stream_inputs_are_clear():
-    with pytest.raises(ValueError, match="task_id must be an int or a str.*3.5"):
+    with pytest.raises(ValueError, match=r"task_id must be an int or a str.*3\.5"):
         SensingStream(None, seed=0, task_id=3.5)
     s = SensingStream(None, seed=0)
     with pytest.raises(ValueError, match="prefill: 5 frames but 4 proprioception rows"):

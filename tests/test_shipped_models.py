@@ -13,8 +13,15 @@ def test_dinowm_scene_drawer_loads_by_name_with_its_provenance():
     model = load_model("dinowm", "scene-drawer")
     assert len(model.digest) == 64 and model.cfg.proprio_dim == 6
     prov = model.provenance
-    for key in ("data_command", "train_commands", "encoder_steps", "predictor_steps", "commit", "predictor_val_loss",
-                "clean_success"):
+    for key in (
+        "data_command",
+        "train_commands",
+        "encoder_steps",
+        "predictor_steps",
+        "commit",
+        "predictor_val_loss",
+        "clean_success",
+    ):
         assert key in prov, key
     assert prov["predictor_val_loss"] < prov["predictor_copy_last_baseline"]
     assert dinowm.shipped_checkpoint("scene-drawer").with_suffix(".md").read_text().count(prov["commit"]) == 1
@@ -33,15 +40,24 @@ def test_lewm_cube_loads_by_name_with_its_provenance():
 
 
 @pytest.mark.slow
-def test_both_models_compare_on_cube_in_one_run(pytester):
+def test_both_models_compare_on_cube_in_one_run(pytester, run_follows_report):
     """``--wm=dinowm,lewm --suite=cube``: each model on the tasks it solves clean, one Table 2 in the report.
 
     Cube tasks 28 and 38: in the shipped evaluations (paper planner) LeWM solves 28 and not 38, DINO-WM 38 and not 28.
     """
-    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--wm=dinowm,lewm", "--suite=cube", "--wm-tasks=28,38",
-                                           "--wm-conditions=delay_10", "--wm-report=out", "-n", "2")
-    assert result.ret in (0, 1), result.stdout.str()[-3000:]
+    result = pytester.runpytest_subprocess(
+        "-p",
+        "no:cacheprovider",
+        "--wm=dinowm,lewm",
+        "--suite=cube",
+        "--wm-tasks=28,38",
+        "--wm-conditions=delay_10",
+        "--wm-report=out",
+        "-n",
+        "2",
+    )
     report = json.loads((pytester.path / "out" / "report.json").read_text())
+    run_follows_report(result, report)
     assert set(report["models"]) == {"dinowm", "lewm"} and report["env"] == "cube"
     assert list(report["conditions"]) == ["dinowm/delay_10", "lewm/delay_10"]
     solved = {key: [row["task"] for row in res["per_task"]] for key, res in report["conditions"].items()}
@@ -52,10 +68,20 @@ def test_both_models_compare_on_cube_in_one_run(pytester):
 
 
 @pytest.mark.slow
-def test_shipped_dinowm_runs_the_sensing_suite_on_a_task(pytester):
-    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--wm=dinowm", "--suite=sensing", "--wm-tasks=1",
-                                           "--wm-conditions=delay_5", "--wm-profile=cpu", "--wm-report=out")
-    assert result.ret in (0, 1)
+def test_shipped_dinowm_runs_the_sensing_suite_on_a_task(pytester, run_follows_report):
+    result = pytester.runpytest_subprocess(
+        "-p",
+        "no:cacheprovider",
+        "--wm=dinowm",
+        "--suite=sensing",
+        "--wm-tasks=1",
+        "--wm-conditions=delay_5",
+        "--wm-profile=cpu",
+        "--wm-report=out",
+    )
     report = json.loads((pytester.path / "out" / "report.json").read_text())
+    run_follows_report(result, report)
     assert report["model"]["digest"] == load_model("dinowm", "scene-drawer").digest
-    assert report["planner"]["iterations"] == 10 and np.isfinite(report["conditions"]["delay_5"]["stages"]["internal"]["residual"])
+    assert report["planner"]["iterations"] == 10 and np.isfinite(
+        report["conditions"]["delay_5"]["stages"]["internal"]["residual"]
+    )

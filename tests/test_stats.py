@@ -162,12 +162,24 @@ def test_all_second_successes_lower_is_minus_one(n: int) -> None:
 @pytest.mark.parametrize(
     "n10, n01, n",
     [
-        (1, 0, 1), (0, 1, 1), (0, 0, 1),  # n = 1
-        (1, 0, 2), (0, 1, 2), (1, 1, 2), (2, 0, 2),
-        (3, 0, 10), (0, 3, 10),  # one discordant cell empty
-        (4, 6, 10), (9, 1, 10), (1, 9, 10),  # all pairs discordant
-        (0, 1, 500), (1, 0, 500), (499, 0, 500), (0, 499, 500),
-        (250, 250, 500), (1, 1, 1000),
+        (1, 0, 1),
+        (0, 1, 1),
+        (0, 0, 1),  # n = 1
+        (1, 0, 2),
+        (0, 1, 2),
+        (1, 1, 2),
+        (2, 0, 2),
+        (3, 0, 10),
+        (0, 3, 10),  # one discordant cell empty
+        (4, 6, 10),
+        (9, 1, 10),
+        (1, 9, 10),  # all pairs discordant
+        (0, 1, 500),
+        (1, 0, 500),
+        (499, 0, 500),
+        (0, 499, 500),
+        (250, 250, 500),
+        (1, 1, 1000),
     ],
 )
 def test_edge_tables_valid_and_match_brute_force(n10: int, n01: int, n: int) -> None:
@@ -228,8 +240,15 @@ def test_tango_ci_rejects_bad_counts(args: tuple, match: str) -> None:
 
 @pytest.mark.parametrize(
     "confidence, shown",
-    [(0.0, "0.0"), (1.0, "1.0"), (1.5, "1.5"), (-0.1, "-0.1"), (float("nan"), "nan"),
-     (True, "True"), ("0.95", "'0.95'")],
+    [
+        (0.0, "0.0"),
+        (1.0, "1.0"),
+        (1.5, "1.5"),
+        (-0.1, "-0.1"),
+        (float("nan"), "nan"),
+        (True, "True"),
+        ("0.95", "'0.95'"),
+    ],
 )
 def test_tango_ci_rejects_bad_confidence(confidence: object, shown: str) -> None:
     with pytest.raises(ValueError, match=rf"confidence must be .*\(0, 1\), got {shown}"):
@@ -277,9 +296,7 @@ def test_paired_outcomes_rejects_bad_confidence() -> None:
 # --------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(
-    "n10, n01, n", [(1, 7, 21), (0, 3, 10), (5, 0, 5), (12, 30, 200), (0, 0, 4)]
-)
+@pytest.mark.parametrize("n10, n01, n", [(1, 7, 21), (0, 3, 10), (5, 0, 5), (12, 30, 200), (0, 0, 4)])
 def test_swapping_counts_negates_and_swaps_limits(n10: int, n01: int, n: int) -> None:
     low, high = tango_ci(n10, n01, n)
     sw_low, sw_high = tango_ci(n01, n10, n)
@@ -287,9 +304,7 @@ def test_swapping_counts_negates_and_swaps_limits(n10: int, n01: int, n: int) ->
     assert sw_high == pytest.approx(-low, abs=1e-10)
 
 
-@pytest.mark.parametrize(
-    "n10, n01, n", [(1, 7, 21), (0, 0, 3), (4, 0, 4), (0, 2, 9), (30, 10, 300)]
-)
+@pytest.mark.parametrize("n10, n01, n", [(1, 7, 21), (0, 0, 3), (4, 0, 4), (0, 2, 9), (30, 10, 300)])
 def test_higher_confidence_gives_wider_nested_interval(n10: int, n01: int, n: int) -> None:
     previous = None
     for confidence in (0.5, 0.8, 0.9, 0.95, 0.99, 0.999):
@@ -324,9 +339,7 @@ def test_tango_ci_properties(counts: tuple[int, int, int], confidence: float) ->
     if n10 + n01 > 0:
         for limit, target in ((low, z), (high, -z)):
             if -1.0 < limit < 1.0:
-                assert float(_score_z(n10, n01, n, np.array([limit]))[0]) == pytest.approx(
-                    target, abs=1e-6
-                )
+                assert float(_score_z(n10, n01, n, np.array([limit]))[0]) == pytest.approx(target, abs=1e-6)
 
 
 # --------------------------------------------------------------------------------------

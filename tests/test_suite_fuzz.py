@@ -27,17 +27,29 @@ repr_max = 0.25
 
 def run(pytester, suite, report, *extra):
     pytester.makepyprojecttoml(THRESHOLDS)
-    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--wm=dinowm", f"--suite={suite}", "--wm-tasks=1",
-                                           "--wm-conditions=low_light", "--wm-profile=smoke", f"--wm-report={report}",
-                                           *extra)
+    result = pytester.runpytest_subprocess(
+        "-p",
+        "no:cacheprovider",
+        "--wm=dinowm",
+        f"--suite={suite}",
+        "--wm-tasks=1",
+        "--wm-conditions=low_light",
+        "--wm-profile=smoke",
+        f"--wm-report={report}",
+        *extra,
+    )
     return result, json.loads((pytester.path / report / "report.json").read_text())
 
 
 def test_a_failing_threshold_shrinks_to_the_bisected_boundary_and_repeats_under_xdist(pytester):
     result, serial = run(pytester, "fuzz", "serial", "-n", "0", "-k", "drawn")
     result.assert_outcomes(failed=1)
-    result.stdout.fnmatch_lines(["*low_light(gain=*) on scene-drawer-000: representation d_repr = * (needs d_repr < 0.25)*",
-                                 "*examples = [[]{condition = \"low_light\", task = 0, gain = *}[]]*"])
+    result.stdout.fnmatch_lines(
+        [
+            "*low_light(gain=*) on scene-drawer-000: representation d_repr = * (needs d_repr < 0.25)*",
+            '*examples = [[]{condition = "low_light", task = 0, gain = *}[]]*',
+        ]
+    )
     (found,) = serial["fuzz"]
     shrunk = found["params"]["gain"]
     assert found["failed"]["representation"]["value"] >= 0.25
@@ -49,15 +61,21 @@ def test_a_failing_threshold_shrinks_to_the_bisected_boundary_and_repeats_under_
     assert (pytester.path / "frontier" / "frontier-low_light.png").read_bytes()[:4] == b"\x89PNG"
 
     _, parallel = run(pytester, "fuzz", "parallel", "-n", "2", "-k", "drawn")
-    strip = lambda r: [{k: v for k, v in f.items() if k != "test"} for f in r["fuzz"]]  # noqa: E731
+
+    def strip(report):
+        return [{k: v for k, v in f.items() if k != "test"} for f in report["fuzz"]]
+
     assert strip(parallel) == strip(serial)
 
 
 def test_kept_examples_rerun_and_fail_as_given(pytester):
-    pytester.makepyprojecttoml(THRESHOLDS + '[tool.wmrobust.fuzz]\nexamples = [{condition = "low_light", task = 0, '
-                                            'gain = 0.05}, {condition = "low_light", task = 0, gain = 0.95}]\n')
-    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--wm=dinowm", "--suite=fuzz", "--wm-tasks=1",
-                                           "--wm-profile=smoke", "-k", "kept")
+    pytester.makepyprojecttoml(
+        THRESHOLDS + '[tool.wmrobust.fuzz]\nexamples = [{condition = "low_light", task = 0, '
+        'gain = 0.05}, {condition = "low_light", task = 0, gain = 0.95}]\n'
+    )
+    result = pytester.runpytest_subprocess(
+        "-p", "no:cacheprovider", "--wm=dinowm", "--suite=fuzz", "--wm-tasks=1", "--wm-profile=smoke", "-k", "kept"
+    )
     result.assert_outcomes(passed=1, failed=1)
     result.stdout.fnmatch_lines(["*test_kept_example?low_light-task0-gain=0.05? - AssertionError*"])
 
@@ -66,7 +84,9 @@ def test_bad_kept_example_is_a_clear_usage_error(pytester):
     pytester.makepyprojecttoml('[tool.wmrobust.fuzz]\nexamples = [{condition = "low_light", task = 0, gain = 3.0}]\n')
     result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--wm=dinowm", "--suite=fuzz")
     assert result.ret == pytest.ExitCode.USAGE_ERROR
-    result.stderr.fnmatch_lines(["*tool.wmrobust.fuzz.examples[[]0[]]: low_light: parameter 'gain'=3.0 is out of range*"])
+    result.stderr.fnmatch_lines(
+        ["*tool.wmrobust.fuzz.examples[[]0[]]: low_light: parameter 'gain'=3.0 is out of range*"]
+    )
 
 
 def test_bisection_agrees_with_a_dense_sweep_on_the_shipped_model(tmp_path):

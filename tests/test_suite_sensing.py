@@ -21,18 +21,30 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
     torch.manual_seed(0)
-    return save_checkpoint(DinoWM(DinoWMConfig(proprio_dim=6, encoder_depth=1, predictor_depth=1)),
-                           tmp_path_factory.mktemp("ckpt") / "random.pt", {"note": "random weights for plumbing tests"})
+    return save_checkpoint(
+        DinoWM(DinoWMConfig(proprio_dim=6, encoder_depth=1, predictor_depth=1)),
+        tmp_path_factory.mktemp("ckpt") / "random.pt",
+        {"note": "random weights for plumbing tests"},
+    )
 
 
 def run(pytester, checkpoint, *extra):
     return pytester.runpytest_subprocess(
-        "-p", "no:cacheprovider", "--wm=dinowm", "--suite=sensing", f"--wm-checkpoint={checkpoint}", "--wm-tasks=2",
-        "--wm-conditions=low_light,delay_5", "--wm-profile=smoke", *extra)
+        "-p",
+        "no:cacheprovider",
+        "--wm=dinowm",
+        "--suite=sensing",
+        f"--wm-checkpoint={checkpoint}",
+        "--wm-tasks=2",
+        "--wm-conditions=low_light,delay_5",
+        "--wm-profile=smoke",
+        *extra,
+    )
 
 
 def numbers(report):
     """Every measured value of a report, without wall-clock timings (which no two runs share)."""
+
     def strip(value):
         if isinstance(value, dict):
             return {k: strip(v) for k, v in value.items() if k != "plan_seconds"}
@@ -41,13 +53,15 @@ def numbers(report):
     return strip({c: {"stages": r["stages"], "per_task": r["per_task"]} for c, r in report["conditions"].items()})
 
 
-def test_same_numbers_with_and_without_xdist(pytester, checkpoint):
+def test_same_numbers_with_and_without_xdist(pytester, checkpoint, run_follows_report):
     """Each run has its own cache, so every number below was computed by the run that reports it."""
     serial = run(pytester, checkpoint, "--wm-report=serial", "--wm-cache=c0", "-n", "0")
     parallel = run(pytester, checkpoint, "--wm-report=parallel", "--wm-cache=c2", "-n", "2")
-    assert serial.ret == parallel.ret and serial.ret in (pytest.ExitCode.OK, pytest.ExitCode.TESTS_FAILED)
     a = json.loads((pytester.path / "serial" / "report.json").read_text())
     b = json.loads((pytester.path / "parallel" / "report.json").read_text())
+    run_follows_report(serial, a)
+    run_follows_report(parallel, b)
+    assert serial.ret == parallel.ret
     for r in (a, b):
         assert r["schema"] == "pytest-wmrobust/report" and r["version"] == 1 and len(r["checks"]) == 8
     assert json.dumps(numbers(a), sort_keys=True) == json.dumps(numbers(b), sort_keys=True)
@@ -59,31 +73,44 @@ def test_same_numbers_with_and_without_xdist(pytester, checkpoint):
     gateways = run(pytester, checkpoint, "--wm-report=gateways", "--wm-cache=ct", "--tx", "2*popen", "--dist", "load")
     assert gateways.ret == serial.ret
     c = json.loads((pytester.path / "gateways" / "report.json").read_text())
+    run_follows_report(gateways, c)
     assert json.dumps(numbers(c), sort_keys=True) == json.dumps(numbers(a), sort_keys=True)
     # The paired design: each task's clean run is computed once per cache and reused by the other condition;
     # each (condition, task) once, also when two workers share a condition's tasks.
     assert a["clean_runs"] == {"computed": 2, "reused": 2, "rejected": 0}
     assert a["degraded_runs"] == {"computed": 4, "reused": 0, "rejected": 0}
     for r in (b, c):
-        assert r["clean_runs"]["computed"] == 2 and r["degraded_runs"]["computed"] == 4, (r["clean_runs"], r["degraded_runs"])
+        assert r["clean_runs"]["computed"] == 2 and r["degraded_runs"]["computed"] == 4, (
+            r["clean_runs"],
+            r["degraded_runs"],
+        )
     # A rerun on a finished cache (an interrupted run resumed, or a report rebuilt) computes nothing and agrees.
     again = run(pytester, checkpoint, "--wm-report=again", "--wm-cache=c0", "-n", "2")
     d = json.loads((pytester.path / "again" / "report.json").read_text())
+    run_follows_report(again, d)
     assert again.ret == serial.ret and json.dumps(numbers(d), sort_keys=True) == json.dumps(numbers(a), sort_keys=True)
     assert d["clean_runs"]["computed"] == 0 and d["degraded_runs"]["computed"] == 0
 
 
 def test_terminal_table_reports_and_threshold_file(pytester, checkpoint):
-    pytester.makefile(".toml", pyproject="[tool.wmrobust]\nresidual_max = 1e9\nrepr_max = 1e9\nsame_top_min = 0\n"
-                                         "dsr_lower_min = -1\n[tool.wmrobust.conditions.delay_5]\nrepr_max = 1e-9\n")
+    pytester.makefile(
+        ".toml",
+        pyproject="[tool.wmrobust]\nresidual_max = 1e9\nrepr_max = 1e9\nsame_top_min = 0\n"
+        "dsr_lower_min = -1\n[tool.wmrobust.conditions.delay_5]\nrepr_max = 1e-9\n",
+    )
     result = run(pytester, checkpoint, "--wm-report=out")
     result.assert_outcomes(passed=7, failed=1)
-    result.stdout.fnmatch_lines([
-        "*representation_shift under delay_5: d_repr = *, needs d_repr < 1e-09; largest: scene-drawer-00*",
-        "*wmrobust: stage-wise sensing robustness*", "condition*S1 D_repr*S2 D5/Dctx*same-top*dSR [[]95% CI[]]*",
-        "low_light *", "delay_5 *representation_shift*", "*clean runs computed 2, reused 2; degraded runs computed 4, reused 0*",
-        "FAILED *sensing.py::test_representation_shift[[]delay_5[]]*",
-    ])
+    result.stdout.fnmatch_lines(
+        [
+            "*representation_shift under delay_5: d_repr = *, needs d_repr < 1e-09; largest: scene-drawer-00*",
+            "*wmrobust: stage-wise sensing robustness*",
+            "condition*S1 D_repr*S2 D5/Dctx*same-top*dSR [[]95% CI[]]*",
+            "low_light *",
+            "delay_5 *representation_shift*",
+            "*clean runs computed 2, reused 2; degraded runs computed 4, reused 0*",
+            "FAILED *sensing.py::test_representation_shift[[]delay_5[]]*",
+        ]
+    )
     report = json.loads((pytester.path / "out" / "report.json").read_text())
     assert report["thresholds"]["values"]["delay_5"]["repr_max"] == 1e-9
     assert report["thresholds"]["values"]["low_light"]["repr_max"] == 1e9
@@ -104,7 +131,9 @@ def test_release_gate_passes_on_itself_and_fails_on_a_regression(pytester, check
     run(pytester, checkpoint, "--wm-report=base")
     base = pytester.path / "base" / "report.json"
     same = run(pytester, checkpoint, f"--wm-compare={base}", "--wm-compare-fail=residual=0,sr_degraded=0")
-    same.stdout.fnmatch_lines(["*wmrobust: release gate*", "*release gate against *: 0 regression(s) in 4 comparisons*"])
+    same.stdout.fnmatch_lines(
+        ["*wmrobust: release gate*", "*release gate against *: 0 regression(s) in 4 comparisons*"]
+    )
     better = json.loads(base.read_text())
     better["conditions"]["delay_5"]["stages"]["internal"]["residual"] -= 0.5  # a baseline that was clearly better
     (pytester.path / "better.json").write_text(json.dumps(better))
@@ -114,16 +143,32 @@ def test_release_gate_passes_on_itself_and_fails_on_a_regression(pytester, check
     assert worse.parseoutcomes().get("failed", 0) == same.parseoutcomes().get("failed", 0)  # the gate adds no test
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--wm-compare=nothere.json"], "*--wm-compare *nothere.json: cannot read a report*"),
-    (["--wm-compare=base/report.json", "--wm-compare-fail=speed=3"], "*bad rule 'speed=3'*"),
-    (["--wm-compare=base/report.json", "--wm-seed=5"], "*baseline ran other settings (seed: baseline 0, this run 5; *"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--wm-compare=nothere.json"], "*--wm-compare *nothere.json: cannot read a report*"),
+        (["--wm-compare=base/report.json", "--wm-compare-fail=speed=3"], "*bad rule 'speed=3'*"),
+        (
+            ["--wm-compare=base/report.json", "--wm-seed=5"],
+            "*baseline ran other settings (seed: baseline 0, this run 5; *",
+        ),
+    ],
+)
 def test_gate_refuses_bad_baselines_and_rules(pytester, checkpoint, args, message):
     (pytester.path / "base").mkdir()
-    (pytester.path / "base" / "report.json").write_text(json.dumps(
-        {"schema": "pytest-wmrobust/report", "version": 1, "env": "scene-drawer", "seed": 0, "profile": "smoke",
-         "taskset": {"tasks": 2}, "conditions": {}}))
+    (pytester.path / "base" / "report.json").write_text(
+        json.dumps(
+            {
+                "schema": "pytest-wmrobust/report",
+                "version": 1,
+                "env": "scene-drawer",
+                "seed": 0,
+                "profile": "smoke",
+                "taskset": {"tasks": 2},
+                "conditions": {},
+            }
+        )
+    )
     # (a baseline from an earlier stack, planner or task-set version is named in the same message)
     result = run(pytester, checkpoint, *args)
     assert result.ret == pytest.ExitCode.USAGE_ERROR
@@ -138,11 +183,13 @@ def test_failures_read_as_verdicts_and_undecidable_checks_are_skipped_with_their
     result.assert_outcomes(failed=1, skipped=1, passed=result.parseoutcomes().get("passed", 0))
     out = result.stdout.str()
     assert "WmFixture(" not in out and "def test_representation_shift" not in out
-    result.stdout.fnmatch_lines([
-        "*representation_shift under low_light: d_repr = *, needs d_repr < 1e-09; largest: scene-drawer-00*",
-        "checks: * passed, 1 failed, 1 undecidable (undecidable: at least 12 tasks decide it)",
-        "SKIPPED *undecidable: task_outcome under low_light*",
-    ])
+    result.stdout.fnmatch_lines(
+        [
+            "*representation_shift under low_light: d_repr = *, needs d_repr < 1e-09; largest: scene-drawer-00*",
+            "checks: * passed, 1 failed, 1 undecidable (undecidable: at least 12 tasks decide it)",
+            "SKIPPED *undecidable: task_outcome under low_light*",
+        ]
+    )
     report = json.loads((pytester.path / "out" / "report.json").read_text())
     outcome = next(c for c in report["checks"] if c["check"] == "task_outcome")
     assert outcome["outcome"] == "undecidable" and "at least 12 tasks" in outcome["undecidable"]
@@ -150,6 +197,9 @@ def test_failures_read_as_verdicts_and_undecidable_checks_are_skipped_with_their
     frames = report["frames"]["low_light"]
     assert frames["task"] in {"scene-drawer-000", "scene-drawer-001"} and frames["why"]
     picture = (pytester.path / "out" / frames["file"]).read_bytes()
-    assert picture.startswith(b"\x89PNG") and base64.b64encode(picture).decode() in (pytester.path / "out" / "report.html").read_text()
+    assert (
+        picture.startswith(b"\xff\xd8")
+        and base64.b64encode(picture).decode() in (pytester.path / "out" / "report.html").read_text()
+    )
     long = run(pytester, checkpoint, "--wm-conditions=low_light", "--tb=long", "-k", "representation")
     assert "def test_representation_shift" in long.stdout.str()  # whoever wants the traceback still gets it

@@ -1,6 +1,5 @@
 """The shipped task sets: format, eligibility, and that every goal is reachable by replaying the oracle."""
 
-import numpy as np
 import pytest
 
 from pytest_wmrobust import envs, tasks
@@ -31,6 +30,7 @@ def test_shipped_sets_have_50_tasks_and_their_rules(taskset):
         assert sum(t.direction == "open" for t in taskset.tasks) == 25
 
 
+@pytest.mark.slow  # builds the env and renders every task
 def test_no_task_is_solved_at_its_start(taskset, env):
     for task in taskset.tasks:
         env.reset_to(task.start_state)
@@ -38,6 +38,7 @@ def test_no_task_is_solved_at_its_start(taskset, env):
         assert env.terminal_error_mm(task.goal_state) > 1000 * taskset.tolerance
 
 
+@pytest.mark.slow  # builds the env and renders every task
 def test_every_goal_is_reached_by_replaying_the_oracle(taskset, env):
     for task in taskset.tasks:
         env.reset_to(task.start_state)
@@ -49,6 +50,7 @@ def test_every_goal_is_reached_by_replaying_the_oracle(taskset, env):
         assert env.get_state() == task.goal_state  # the stored goal is exactly where the oracle went
 
 
+@pytest.mark.slow  # builds the env and renders every task
 def test_preroll_replays_to_the_start_and_renders_as_stored(taskset, env):
     for task in taskset.tasks[:: max(1, len(taskset) // 5)]:
         env.reset_to(task.preroll_states[0])
@@ -65,5 +67,5 @@ def test_damaged_or_missing_task_set_is_a_clear_error(tmp_path):
     good = tasks.shipped_path("cube").read_bytes()
     bad = tmp_path / "bad.npz"
     bad.write_bytes(good[: len(good) // 2])
-    with pytest.raises(tasks.TaskSetError, match="bad.npz: corrupted or truncated task set"):
+    with pytest.raises(tasks.TaskSetError, match=r"bad\.npz: corrupted or truncated task set"):
         tasks.load(bad)

@@ -9,7 +9,8 @@ def test_most_specific_threshold_wins(tmp_path):
     (tmp_path / "pyproject.toml").write_text(
         "[tool.wmrobust]\nresidual_max = 0.4\n[tool.wmrobust.conditions.delay_10]\nresidual_max = 0.9\n"
         "[tool.wmrobust.models.lewm]\nresidual_max = 0.6\n[tool.wmrobust.models.lewm.conditions.delay_10]\n"
-        "residual_max = 1.2\n")
+        "residual_max = 1.2\n"
+    )
     t = thresholds.load(tmp_path)
     assert t.get("residual_max", "low_light", "dinowm") == 0.4
     assert t.get("residual_max", "delay_10", "dinowm") == 0.9
@@ -26,12 +27,15 @@ def test_wmrobust_toml_is_read_first_and_no_file_means_defaults(tmp_path):
     assert thresholds.load(tmp_path).get("same_top_min", "delay_5", "dinowm") == 0.2
 
 
-@pytest.mark.parametrize("text, message", [
-    ("residual_max = = 1\n", r"not valid TOML: .*line 1"),
-    ("residual_max = 'high'\n", r"residual_max = 'high' must be a number"),
-    ("[conditions.fog]\nresidual_max = 1\n", r"unknown condition conditions.fog; allowed: low_light"),
-    ("[conditions.delay_5]\nmodels = 1\n", r"unknown key conditions.delay_5.'models'"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("residual_max = = 1\n", r"not valid TOML: .*line 1"),
+        ("residual_max = 'high'\n", r"residual_max = 'high' must be a number"),
+        ("[conditions.fog]\nresidual_max = 1\n", r"unknown condition conditions.fog; allowed: low_light"),
+        ("[conditions.delay_5]\nmodels = 1\n", r"unknown key conditions.delay_5.'models'"),
+    ],
+)
 def test_malformed_files_name_the_problem(tmp_path, text, message):
     (tmp_path / "wmrobust.toml").write_text(text)
     with pytest.raises(thresholds.ThresholdError, match=message):
@@ -42,33 +46,53 @@ def test_gate_rules_parse_and_judge():
     rules = gate.parse_rules("residual=0.05, sr_degraded=10%")
     assert [str(r) for r in rules] == ["residual=0.05", "sr_degraded=10%"]
     base = {"conditions": {"delay_5": {"stages": {"internal": {"residual": 0.30}, "outcome": {"sr_degraded": 0.60}}}}}
-    cur = {"conditions": {"delay_5": {"stages": {"internal": {"residual": 0.36}, "outcome": {"sr_degraded": 0.55}}},
-                          "low_light": {"stages": {"internal": {"residual": 9.0}, "outcome": {"sr_degraded": 0.0}}}}}
+    cur = {
+        "conditions": {
+            "delay_5": {"stages": {"internal": {"residual": 0.36}, "outcome": {"sr_degraded": 0.55}}},
+            "low_light": {"stages": {"internal": {"residual": 9.0}, "outcome": {"sr_degraded": 0.0}}},
+        }
+    }
     rows = gate.compare(cur, base, rules)
-    assert [(r.condition, r.rule.metric, r.regressed) for r in rows] == [("delay_5", "residual", True),
-                                                                         ("delay_5", "sr_degraded", False)]
+    assert [(r.condition, r.rule.metric, r.regressed) for r in rows] == [
+        ("delay_5", "residual", True),
+        ("delay_5", "sr_degraded", False),
+    ]
     assert "1 regression(s) in 2 comparisons" in gate.table(rows, "base.json")
 
 
-@pytest.mark.parametrize("text, message", [("residual", "bad rule 'residual'"), ("speed=1", "bad rule 'speed=1'"),
-                                           ("residual=x", "limit 'x' of residual is not a number"),
-                                           ("residual=-1", "must be >= 0"), ("", "no rules given")])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("residual", "bad rule 'residual'"),
+        ("speed=1", "bad rule 'speed=1'"),
+        ("residual=x", "limit 'x' of residual is not a number"),
+        ("residual=-1", "must be >= 0"),
+        ("", "no rules given"),
+    ],
+)
 def test_bad_rules_are_clear(text, message):
     with pytest.raises(gate.GateError, match=message):
         gate.parse_rules(text)
 
 
 def _report(conditions, models=("dinowm",)):
-    stages = {"internal": {"d_repr": 1.0, "residual": 0.3, "median_rank": 1.0, "same_top_fraction": 0.5},
-              "outcome": {"sr_degraded": 0.6, "dsr": 0.0}}
-    return {"models": {m: {} for m in models},
-            "conditions": {c: {"stages": {k: dict(v) for k, v in stages.items()}} for c in conditions}}
+    stages = {
+        "internal": {"d_repr": 1.0, "residual": 0.3, "median_rank": 1.0, "same_top_fraction": 0.5},
+        "outcome": {"sr_degraded": 0.6, "dsr": 0.0},
+    }
+    return {
+        "models": {m: {} for m in models},
+        "conditions": {c: {"stages": {k: dict(v) for k, v in stages.items()}} for c in conditions},
+    }
 
 
 def test_a_gate_with_nothing_in_common_is_an_error_not_a_pass():
     rules = gate.parse_rules("residual=0.1")
-    with pytest.raises(gate.GateError, match="nothing to compare .*condition\\(s\\) only in the baseline: delay_5; "
-                                             "condition\\(s\\) only in this run: low_light"):
+    with pytest.raises(
+        gate.GateError,
+        match=r"nothing to compare .*condition\(s\) only in the baseline: delay_5; "
+        r"condition\(s\) only in this run: low_light",
+    ):
         gate.compare(_report(["low_light"]), _report(["delay_5"]), rules)
     with pytest.raises(gate.GateError, match="nothing to compare"):
         gate.compare(_report([]), _report([]), rules)
@@ -88,14 +112,23 @@ def test_nan_or_missing_on_either_side_is_a_regression(base, cur):
     assert row.regressed
 
 
-@pytest.mark.parametrize("content, message", [
-    (b"[1, 2]", "a report is a JSON object, this file holds a list"),
-    (b'"text"', "holds a str"),
-    (b"\xff\xfe\x00binary", "cannot read a report \\(UnicodeDecodeError"),
-    (b'{"schema": "pytest-wmrobust/report", "version": 1, "taskset": 5, "conditions": {}}', "'taskset' must be an object"),
-    (b'{"schema": "pytest-wmrobust/report", "version": 1, "taskset": {}, "conditions": {"a": {"stages": '
-     b'{"internal": {"d_repr": null}}}}}', "conditions.a.stages.internal.d_repr \\(d_repr\\) must be a number, found None"),
-])
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        (b"[1, 2]", "a report is a JSON object, this file holds a list"),
+        (b'"text"', "holds a str"),
+        (b"\xff\xfe\x00binary", "cannot read a report \\(UnicodeDecodeError"),
+        (
+            b'{"schema": "pytest-wmrobust/report", "version": 1, "taskset": 5, "conditions": {}}',
+            "'taskset' must be an object",
+        ),
+        (
+            b'{"schema": "pytest-wmrobust/report", "version": 1, "taskset": {}, "conditions": {"a": {"stages": '
+            b'{"internal": {"d_repr": null}}}}}',
+            "conditions.a.stages.internal.d_repr \\(d_repr\\) must be a number, found None",
+        ),
+    ],
+)
 def test_malformed_baselines_are_refused_before_the_run(tmp_path, content, message):
     path = tmp_path / "base.json"
     path.write_bytes(content)

@@ -71,8 +71,9 @@ def test_the_run_folder_loads_through_the_python_api(monkeypatch):
 
 
 def test_accelerate_optimizer_records_are_inert():
-    blob = torch.load(RUN / "checkpoints" / "model_latest.pth", pickle_module=official.RestrictedPickle,
-                      weights_only=False)
+    blob = torch.load(
+        RUN / "checkpoints" / "model_latest.pth", pickle_module=official.RestrictedPickle, weights_only=False
+    )
     record = blob["predictor_optimizer"]
     assert isinstance(record, official.Pickled) and record.qualname == "accelerate.optimizer.AcceleratedOptimizer"
     assert type(record.state["optimizer"]).qualname == "torch.optim.adamw.AdamW"
@@ -80,8 +81,9 @@ def test_accelerate_optimizer_records_are_inert():
 
 
 def test_dinov2_shapes_are_read_off_the_hub_state_dict(model):
-    assert model.encoder.cfg == DinoV2Config(image_size=224, patch=14, dim=64, depth=1, heads=1, mlp_ratio=1.0,
-                                             pos_grid=16)
+    assert model.encoder.cfg == DinoV2Config(
+        image_size=224, patch=14, dim=64, depth=1, heads=1, mlp_ratio=1.0, pos_grid=16
+    )
 
 
 @pytest.mark.parametrize("px", [98, 56])
@@ -123,6 +125,7 @@ def test_rollouts_match_upstream_at_every_step(model, ref, latents, steps):
     upstream = torch.from_numpy(ref[f"rollout_{steps}"])
     assert maxdiff(predicted.reshape(upstream.shape), upstream) < TOL
     if steps == 5:  # feeding patch 0's predicted proprio back to every patch (as before) drifts after the first step
+
         def patch0(window, acts):
             z = model._next(window, acts).reshape(2, model.shapes.patches, -1).clone()
             z[:, :, 64:] = z[:, :1, 64:]
@@ -161,11 +164,14 @@ def run_copy(tmp_path):
     return folder
 
 
-@pytest.mark.parametrize("edit, messages", [
-    ({"action_mean": [0.0] * 3}, ["action_mean: shape (3,), allowed (5,) or (25,)"]),
-    ({"proprio_std": [1.0] * 5 + [0.0]}, ["proprio_std: [1.0, 1.0, 1.0, 1.0, 1.0, 0.0] has entries that are not"]),
-    ({"action_scale": 2.0, "proprio_mean": None}, ["unknown key 'action_scale'", "no proprio_mean"]),
-])
+@pytest.mark.parametrize(
+    "edit, messages",
+    [
+        ({"action_mean": [0.0] * 3}, ["action_mean: shape (3,), allowed (5,) or (25,)"]),
+        ({"proprio_std": [1.0] * 5 + [0.0]}, ["proprio_std: [1.0, 1.0, 1.0, 1.0, 1.0, 0.0] has entries that are not"]),
+        ({"action_scale": 2.0, "proprio_mean": None}, ["unknown key 'action_scale'", "no proprio_mean"]),
+    ],
+)
 def test_norms_of_another_shape_are_refused_at_load(run_copy, edit, messages):
     norms = {**json.loads((run_copy / "wmrobust-norms.json").read_text()), **edit}
     (run_copy / "wmrobust-norms.json").write_text(json.dumps({k: v for k, v in norms.items() if v is not None}))
@@ -176,14 +182,19 @@ def test_norms_of_another_shape_are_refused_at_load(run_copy, edit, messages):
 
 def test_a_folder_whose_fields_and_shapes_do_not_fit_gets_them_all_listed(run_copy):
     text = (run_copy / "hydra.yaml").read_text()
-    text = text.replace("num_hist: 3", "num_hist: 4").replace("  heads: 2", "  heads: 3").replace("concat_dim: 1",
-                                                                                                "concat_dim: 0")
+    text = (
+        text.replace("num_hist: 3", "num_hist: 4")
+        .replace("  heads: 2", "  heads: 3")
+        .replace("concat_dim: 1", "concat_dim: 0")
+    )
     (run_copy / "hydra.yaml").write_text(text)
     with pytest.raises(CheckpointError) as err:
         official.load_run_folder(run_copy, DINOV2)
-    for message in ("concat_dim: 0 (action and proprio as extra tokens) is not supported; 1 is",
-                    "predictor.pos_embedding covers 48 tokens, but num_hist 4 x (img_size 64 // 16)^2 patches = 64",
-                    "to_qkv has 48 rows, not 3 x predictor.heads 3 x dim_head 8"):
+    for message in (
+        "concat_dim: 0 (action and proprio as extra tokens) is not supported; 1 is",
+        "predictor.pos_embedding covers 48 tokens, but num_hist 4 x (img_size 64 // 16)^2 patches = 64",
+        "to_qkv has 48 rows, not 3 x predictor.heads 3 x dim_head 8",
+    ):
         assert message in str(err.value), str(err.value)
 
 
@@ -201,13 +212,22 @@ def test_dinov2_layouts_this_encoder_lacks_are_named(tmp_path):
 
 
 @pytest.mark.slow  # starts pytest with the plugin, the renderer and the model
-def test_pytest_runs_with_the_upstream_run_folder(pytester, monkeypatch):
+def test_pytest_runs_with_the_upstream_run_folder(pytester, monkeypatch, run_follows_report):
     monkeypatch.setenv("WMROBUST_DINOV2", str(DINOV2))
-    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--wm=dinowm", "--wm-checkpoint", str(RUN),
-                                           "--suite=sensing", "--wm-tasks=1", "--wm-conditions=low_light",
-                                           "--wm-profile=smoke", f"--wm-cache={pytester.path / 'cache'}")
+    result = pytester.runpytest_subprocess(
+        "-p",
+        "no:cacheprovider",
+        "--wm=dinowm",
+        "--wm-checkpoint",
+        str(RUN),
+        "--suite=sensing",
+        "--wm-tasks=1",
+        "--wm-conditions=low_light",
+        "--wm-profile=smoke",
+        f"--wm-cache={pytester.path / 'cache'}",
+        "--wm-report=out",
+    )
     out = result.stdout.str() + result.stderr.str()
-    assert result.ret in (pytest.ExitCode.OK, pytest.ExitCode.TESTS_FAILED), out[-3000:]
+    run_follows_report(result, json.loads((pytester.path / "out" / "report.json").read_text()))
     assert "Traceback" not in out and "INTERNALERROR" not in out and "refused" not in out
-    assert sum(result.parseoutcomes().get(k, 0) for k in ("passed", "failed")) > 0
     result.stdout.fnmatch_lines(["*clean runs computed 1, reused 0*", "*alpha x MSE of patch 0's proprioception*"])

@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+
 from pytest_wmrobust.models.lewm import load
 from pytest_wmrobust.models.lewm.model import LeWM
 from pytest_wmrobust.models.lewm.upstream import UpstreamLeWM
-
 from pytest_wmrobust.planning import CEMPlanner, CEMSettings
 from pytest_wmrobust.wm import CheckpointError, WorldModel, load_model
 
@@ -55,7 +55,9 @@ def test_fixtures_are_upstream_written_and_unchanged(name):
     m = meta(name)
     assert re.fullmatch(r"[0-9a-f]{40}", m["stable_worldmodel_commit"]) and m["stable_worldmodel_modified_files"] == []
     assert m["transformers"].split(".")[0] == name[2]  # tf4-* by transformers 4.x, tf5-* by 5.x
-    assert m["saved_by"] == ("save_pretrained" if name.endswith("weights") else "scripts/train/lewm.py SaveCkptCallback")
+    assert m["saved_by"] == (
+        "save_pretrained" if name.endswith("weights") else "scripts/train/lewm.py SaveCkptCallback"
+    )
     files = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted((ROOT / name).iterdir())}
     assert files == m["files"]
     for key, recipe in m["frames"].items():  # the inputs the tests rebuild are the ones upstream saw
@@ -72,7 +74,9 @@ def test_loads_through_load_model_and_the_package_api(upstream):
     assert model.provenance["normalisation"] == "identity (no wmrobust-norms.json)"
     assert "predictor.dropout" in model.provenance["ignored"] and "encoder.pretrained" in model.provenance["ignored"]
     again = load(env="cube", checkpoint=ROOT / name / weights)  # a weights file names its folder too
-    assert again.digest == model.digest and torch.equal(again.encode(frames("goal"), None), model.encode(frames("goal"), None))
+    assert again.digest == model.digest and torch.equal(
+        again.encode(frames("goal"), None), model.encode(frames("goal"), None)
+    )
 
 
 @pytest.mark.parametrize("key", ["embed224", "embed256", "embed160"])
@@ -85,8 +89,11 @@ def test_embeddings_match_upstream(upstream, key):
 
 
 def context_and_actions(model, ref):
-    return (model.encode(frames("context"), None), torch.from_numpy(ref["action_history"])[None],
-            torch.from_numpy(ref["candidates"]))
+    return (
+        model.encode(frames("context"), None),
+        torch.from_numpy(ref["action_history"])[None],
+        torch.from_numpy(ref["candidates"]),
+    )
 
 
 def test_predictor_and_rollouts_match_upstream(upstream):
@@ -153,15 +160,18 @@ def test_action_normalisation_from_the_upstream_shape(tmp_path):
 def test_weights_file_count(tmp_path):
     folder = copy(tmp_path, "tf4-epoch")
     shutil.copy(folder / "weights_epoch_1.pt", folder / "weights_epoch_2.pt")
-    with pytest.raises(CheckpointError, match=r"holds 2 weights files \['weights_epoch_1.pt', 'weights_epoch_2.pt'\]; "
-                                              r".*--wm-checkpoint .*weights_epoch_2.pt"):
+    with pytest.raises(
+        CheckpointError,
+        match=r"holds 2 weights files \['weights_epoch_1.pt', 'weights_epoch_2.pt'\]; "
+        r".*--wm-checkpoint .*weights_epoch_2.pt",
+    ):
         load_model("lewm", "cube", folder)
     assert load_model("lewm", "cube", folder / "weights_epoch_2.pt").history == 3
     for p in folder.glob("*.pt"):
         p.unlink()
     with pytest.raises(CheckpointError, match="needs its weights file"):
         load_model("lewm", "cube", folder)
-    with pytest.raises(CheckpointError, match="weights_epoch_9.pt does not exist"):
+    with pytest.raises(CheckpointError, match=r"weights_epoch_9\.pt does not exist"):
         load_model("lewm", "cube", folder / "weights_epoch_9.pt")
 
 
@@ -176,23 +186,32 @@ def test_config_problems_are_listed_together(tmp_path):
 
     with pytest.raises(CheckpointError) as err:
         load_model("lewm", "cube", edit_config(copy(tmp_path), change))
-    for part in ("predictor.heads: expected int, found 'two'", "predictor.depth: missing",
-                 "predictor.num_layers: not a field this plugin knows", "encoder.hidden_act 'relu': only 'gelu'",
-                 "projector.norm_fn._target_ 'torch.nn.InstanceNorm1d'", "config._recursive_: hydra option not supported"):
+    for part in (
+        "predictor.heads: expected int, found 'two'",
+        "predictor.depth: missing",
+        "predictor.num_layers: not a field this plugin knows",
+        "encoder.hidden_act 'relu': only 'gelu'",
+        "projector.norm_fn._target_ 'torch.nn.InstanceNorm1d'",
+        "config._recursive_: hydra option not supported",
+    ):
         assert part in str(err.value), part
 
 
 def test_other_models_and_unchained_shapes_are_refused(tmp_path):
     pldm = edit_config(copy(tmp_path), lambda c: c.update({"_target_": "stable_worldmodel.wm.pldm.PLDM"}))
-    with pytest.raises(CheckpointError, match=r"not a stable-worldmodel LeWM: config._target_ 'stable_worldmodel.wm.pldm.PLDM'"):
+    with pytest.raises(
+        CheckpointError, match=r"not a stable-worldmodel LeWM: config._target_ 'stable_worldmodel.wm.pldm.PLDM'"
+    ):
         load_model("lewm", "cube", pldm)
     shutil.rmtree(pldm)
     odd = edit_config(copy(tmp_path), lambda c: c["action_encoder"].update({"input_dim": 12}))
-    with pytest.raises(CheckpointError, match="action_encoder.input_dim 12 is not frameskip x 5"):
+    with pytest.raises(CheckpointError, match=r"action_encoder\.input_dim 12 is not frameskip x 5"):
         load_model("lewm", "cube", odd)
     shutil.rmtree(odd)
     wide = edit_config(copy(tmp_path), lambda c: c["predictor"].update({"input_dim": 12}))
-    with pytest.raises(CheckpointError, match="the shapes do not chain: predictor.input_dim 12 != the embedding size 8"):
+    with pytest.raises(
+        CheckpointError, match=r"the shapes do not chain: predictor\.input_dim 12 != the embedding size 8"
+    ):
         load_model("lewm", "cube", wide)
 
 
@@ -206,13 +225,16 @@ def test_weights_that_do_not_fit_the_config(tmp_path):
     state["encoder.pooler.dense.weight"] = torch.zeros(8, 8)
     state["encoder.embeddings.position_embeddings"] = torch.zeros(1, 50, 8)
     torch.save(state, folder / "weights.pt")
-    with pytest.raises(CheckpointError, match=r"unexpected \['encoder.pooler.dense.weight'\], shape mismatches "
-                                              r"\['encoder.embeddings.position_embeddings: expected \(1, 257, 8\), found \(1, 50, 8\)'"):
+    with pytest.raises(
+        CheckpointError,
+        match=r"unexpected \['encoder.pooler.dense.weight'\], shape mismatches "
+        r"\['encoder.embeddings.position_embeddings: expected \(1, 257, 8\), found \(1, 50, 8\)'",
+    ):
         load_model("lewm", "cube", folder)
     mixed = torch.load(ROOT / "tf5-weights" / "weights.pt", weights_only=True)
     mixed["encoder.encoder.layer.0.intermediate.dense.bias"] = torch.zeros(32)
     torch.save(mixed, folder / "weights.pt")
-    with pytest.raises(CheckpointError, match="mixes transformers 4.x .* and 5.x"):
+    with pytest.raises(CheckpointError, match=r"mixes transformers 4\.x .* and 5\.x"):
         load_model("lewm", "cube", folder)
 
 
@@ -242,27 +264,41 @@ def test_no_file_runs_code(tmp_path):
     }
     for what, write in probes.items():
         write(folder / "weights.pt")
-        with pytest.raises(CheckpointError, match="refused|not a readable state dict") as err:
+        with pytest.raises(CheckpointError, match=r"refused|not a readable state dict") as err:
             load_model("lewm", "cube", folder)
         assert not marker.exists(), what
-        assert {"legacy torch format": "not torch's zip", "raw pickle": "not torch's zip",
-                "TorchScript": "TorchScript archive", "zip format": "Unsupported global"}[what] in str(err.value), what
+        assert {
+            "legacy torch format": "not torch's zip",
+            "raw pickle": "not torch's zip",
+            "TorchScript": "TorchScript archive",
+            "zip format": "Unsupported global",
+        }[what] in str(err.value), what
     with zipfile.ZipFile(folder / "weights.pt", "w") as z:  # a second pickle beside data.pkl
         z.writestr("weights/data.pkl", pickle.dumps({}))
         z.writestr("weights/extra.pkl", pickle.dumps(Plant(marker)))
-    with pytest.raises(CheckpointError, match=r"holds one pickle, data.pkl; found \['weights/data.pkl', 'weights/extra.pkl'\]"):
+    with pytest.raises(
+        CheckpointError, match=r"holds one pickle, data.pkl; found \['weights/data.pkl', 'weights/extra.pkl'\]"
+    ):
         load_model("lewm", "cube", folder)
     assert not marker.exists()
 
 
 @pytest.mark.slow
-def test_a_pytest_run_with_the_upstream_folder(pytester):
+def test_a_pytest_run_with_the_upstream_folder(pytester, run_follows_report):
     """``pytest --wm=lewm --wm-checkpoint FOLDER``: the plugin plans with the upstream model and reports it."""
     folder = ROOT / "tf4-weights"
     result = pytester.runpytest_subprocess(
-        "-p", "no:cacheprovider", "--wm=lewm", "--suite=sensing", f"--wm-checkpoint={folder}", "--wm-tasks=1",
-        "--wm-conditions=low_light", "--wm-profile=smoke", "--wm-report=out")
-    assert result.ret in (pytest.ExitCode.OK, pytest.ExitCode.TESTS_FAILED), result.stdout.str()[-3000:]
+        "-p",
+        "no:cacheprovider",
+        "--wm=lewm",
+        "--suite=sensing",
+        f"--wm-checkpoint={folder}",
+        "--wm-tasks=1",
+        "--wm-conditions=low_light",
+        "--wm-profile=smoke",
+        "--wm-report=out",
+    )
     report = json.loads((pytester.path / "out" / "report.json").read_text())
+    run_follows_report(result, report)
     text = json.dumps(report)
     assert load_model("lewm", "cube", folder).digest in text and "GoalMSE" in text

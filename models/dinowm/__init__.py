@@ -7,8 +7,13 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pytest_wmrobust.wm import CheckpointError
+
+if TYPE_CHECKING:
+    from .model import DinoWM
+    from .official import OfficialDinoWM
 
 HERE = Path(__file__).parent
 
@@ -18,7 +23,7 @@ def shipped_checkpoint(env: str) -> Path:
     return HERE / f"{env}.pt"
 
 
-def load(env: str, checkpoint: Path | None = None, device: str = "cpu"):  # noqa: ANN201 - DinoWM, imported lazily
+def load(env: str, checkpoint: Path | None = None, device: str = "cpu") -> DinoWM | OfficialDinoWM:
     """The DINO-WM for ``env``: shipped weights, a file of ours, or an official run folder (``hydra.yaml`` inside).
 
     An official folder needs DINOv2 ViT-S/14 weights: ``dinov2_vits14.pth`` in the folder, or the file named by
@@ -36,7 +41,11 @@ def load(env: str, checkpoint: Path | None = None, device: str = "cpu"):  # noqa
         if not dinov2.is_file():
             dinov2 = Path(os.environ.get("WMROBUST_DINOV2", dinov2))
         if not dinov2.is_file():
-            raise CheckpointError(f"{checkpoint}: an official DINO-WM run needs DINOv2 ViT-S/14 weights: put "
-                                  "dinov2_vits14.pth in the folder or name the file in WMROBUST_DINOV2")
+            raise CheckpointError(
+                f"{checkpoint}: an official DINO-WM run needs DINOv2 ViT-S/14 weights: put "
+                "dinov2_vits14.pth in the folder or name the file in WMROBUST_DINOV2"
+            )
         return load_run_folder(checkpoint, dinov2, device)
-    return load_checkpoint(checkpoint if checkpoint is not None else shipped(shipped_checkpoint(env), "dinowm", env), device)
+    return load_checkpoint(
+        checkpoint if checkpoint is not None else shipped(shipped_checkpoint(env), "dinowm", env), device
+    )

@@ -12,12 +12,16 @@ the project's own frames, as a masked autoencoder instead of DINOv2.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from ..vit import Block, PatchViT, frame_causal_mask, patchify
+
+if TYPE_CHECKING:
+    from .dinov2 import DinoV2Encoder
 
 
 @dataclass(frozen=True)
@@ -47,8 +51,10 @@ class DinoWMConfig:
         if self.encoder not in ENCODERS:
             raise ValueError(f"unknown dinowm encoder {self.encoder!r}; allowed: {', '.join(ENCODERS)}")
         if self.encoder == "dinov2" and self.token_dim != self.encoder_dim:
-            raise ValueError(f"a dinov2 encoder gives its raw patch tokens: token_dim ({self.token_dim}) must equal "
-                             f"encoder_dim ({self.encoder_dim})")
+            raise ValueError(
+                f"a dinov2 encoder gives its raw patch tokens: token_dim ({self.token_dim}) must equal "
+                f"encoder_dim ({self.encoder_dim})"
+            )
 
     @property
     def tokens(self) -> int:
@@ -63,23 +69,26 @@ class DinoWMConfig:
 
 
 ENCODERS = ("mae", "dinov2")
-DINOV2_VITS14 = dict(image_size=196, patch=14, encoder_dim=384, encoder_depth=12, encoder_heads=6, token_dim=384,
-                     encoder="dinov2")  # DinoWMConfig(**DINOV2_VITS14, ...): DINO-WM's own encoder
+DINOV2_VITS14: dict[str, Any] = dict(
+    image_size=196, patch=14, encoder_dim=384, encoder_depth=12, encoder_heads=6, token_dim=384, encoder="dinov2"
+)  # DinoWMConfig(**DINOV2_VITS14, ...): DINO-WM's own encoder
 
 
-def make_encoder(cfg: DinoWMConfig) -> nn.Module:
+def make_encoder(cfg: DinoWMConfig) -> PatchEncoder | DinoV2Encoder:
     """The frozen frame encoder the config names: (B, 3, H, W) in [-1, 1] -> (B, tokens, token_dim)."""
     if cfg.encoder == "dinov2":
         from .dinov2 import DinoV2Config, DinoV2Encoder
 
-        return DinoV2Encoder(DinoV2Config(cfg.image_size, cfg.patch, cfg.encoder_dim, cfg.encoder_depth, cfg.encoder_heads))
+        return DinoV2Encoder(
+            DinoV2Config(cfg.image_size, cfg.patch, cfg.encoder_dim, cfg.encoder_depth, cfg.encoder_heads)
+        )
     return PatchEncoder(cfg)
 
 
 class PatchEncoder(PatchViT):
     """ViT over 16x16 patches of a 64 px frame -> (N, token_dim) patch latents, layer-normalised."""
 
-    def __init__(self, cfg: DinoWMConfig):
+    def __init__(self, cfg: DinoWMConfig) -> None:
         super().__init__(cfg.image_size, cfg.patch, cfg.encoder_dim, cfg.encoder_depth, cfg.encoder_heads)
         self.cfg = cfg
         self.head = nn.Linear(cfg.encoder_dim, cfg.token_dim)
@@ -96,7 +105,9 @@ class PatchEncoder(PatchViT):
 class Predictor(nn.Module):
     """Frame-causal ViT: tokens of frames 0..T-1 (+ their actions) -> tokens and proprio of frames 1..T."""
 
-    def __init__(self, cfg: DinoWMConfig):
+    mask: torch.Tensor  # a buffer (register_buffer)
+
+    def __init__(self, cfg: DinoWMConfig) -> None:
         super().__init__()
         self.cfg = cfg
         dim = cfg.token_dim + cfg.action_emb + cfg.proprio_emb
@@ -111,8 +122,10 @@ class Predictor(nn.Module):
         self.proprio_head = nn.Linear(dim, cfg.proprio_dim)
         self.register_buffer("mask", frame_causal_mask(cfg.history, cfg.tokens), persistent=False)
 
-    def forward(self, tokens: torch.Tensor, proprio: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """tokens (B, T, N, Dt), proprio (B, T, P), actions (B, T, A) -> next tokens (B, T, N, Dt), next proprio (B, T, P)."""
+    def forward(
+        self, tokens: torch.Tensor, proprio: torch.Tensor, actions: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """tokens (B, T, N, Dt), proprio (B, T, P), actions (B, T, A) -> next tokens and next proprio, same shapes."""
         b, t, n, _ = tokens.shape
         extra = torch.cat([self.action_encoder(actions), self.proprio_encoder(proprio)], -1)
         x = torch.cat([tokens, extra[:, :, None].expand(-1, -1, n, -1)], -1).reshape(b, t * n, -1)
@@ -127,7 +140,7 @@ class Predictor(nn.Module):
 class MAEDecoder(nn.Module):
     """Light decoder for encoder pretraining: visible latents + mask tokens -> pixels of every patch."""
 
-    def __init__(self, cfg: DinoWMConfig, dim: int = 64, depth: int = 2):
+    def __init__(self, cfg: DinoWMConfig, dim: int = 64, depth: int = 2) -> None:
         super().__init__()
         self.cfg = cfg
         self.inp = nn.Linear(cfg.token_dim, dim)
@@ -146,11 +159,16 @@ class MAEDecoder(nn.Module):
         return self.out(x)
 
 
-def mae_loss(encoder: PatchEncoder, decoder: MAEDecoder, images: torch.Tensor, mask_ratio: float,
-             generator: torch.Generator | None = None) -> torch.Tensor:
+def mae_loss(
+    encoder: PatchEncoder,
+    decoder: MAEDecoder,
+    images: torch.Tensor,
+    mask_ratio: float,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
     """Masked-autoencoder loss: reconstruct the (per-patch normalised) pixels of hidden patches."""
     b, n = images.shape[0], encoder.cfg.tokens
-    visible = max(1, int(round(n * (1 - mask_ratio))))
+    visible = max(1, round(n * (1 - mask_ratio)))
     order = torch.rand(b, n, generator=generator).argsort(1)
     keep, hidden = order[:, :visible], order[:, visible:]
     recon = decoder(encoder(images, keep), keep)

@@ -23,9 +23,11 @@ from torch import nn
 
 from pytest_wmrobust.wm import CheckpointError
 
-UNSUPPORTED = ((r"register_tokens", "registers (the dinov2_vit*14_reg models)"),
-               (r"blocks\.\d+\.mlp\.w12\.weight", "a SwiGLU feed-forward (dinov2_vitg14)"),
-               (r"blocks\.\d+\.\d+\..*", "chunked blocks (block_chunks > 0)"))
+UNSUPPORTED = (
+    (r"register_tokens", "registers (the dinov2_vit*14_reg models)"),
+    (r"blocks\.\d+\.mlp\.w12\.weight", "a SwiGLU feed-forward (dinov2_vitg14)"),
+    (r"blocks\.\d+\.\d+\..*", "chunked blocks (block_chunks > 0)"),
+)
 
 
 @dataclass(frozen=True)
@@ -56,10 +58,14 @@ class DinoV2Config:
         Heads are not in the file: every DINOv2 hub backbone (ViT-S/B/L/g) has 64-dim heads, so heads = dim / 64.
         """
         found = sorted({what for k in state for pattern, what in UNSUPPORTED if re.fullmatch(pattern, k)})
-        found += [f"no {k}" for k in ("patch_embed.proj.weight", "pos_embed", "blocks.0.mlp.fc1.weight") if k not in state]
+        found += [
+            f"no {k}" for k in ("patch_embed.proj.weight", "pos_embed", "blocks.0.mlp.fc1.weight") if k not in state
+        ]
         if found:
-            raise CheckpointError(f"{path}: not a DINOv2 layout this encoder reads (the hub's dinov2_vits14, vitb14, "
-                                  f"vitl14): {'; '.join(found)}")
+            raise CheckpointError(
+                f"{path}: not a DINOv2 layout this encoder reads (the hub's dinov2_vits14, vitb14, "
+                f"vitl14): {'; '.join(found)}"
+            )
         dim, _, patch, _ = state["patch_embed.proj.weight"].shape
         grid = math.isqrt(state["pos_embed"].shape[1] - 1)
         depth = len({k.split(".")[1] for k in state if k.startswith("blocks.")})
@@ -70,12 +76,19 @@ class DinoV2Config:
             problems.append(f"pos_embed has {state['pos_embed'].shape[1] - 1} grid positions, not a square")
         if problems:
             raise CheckpointError(f"{path}: not a DINOv2 hub backbone: {'; '.join(problems)}")
-        return cls(image_size=grid * patch, patch=patch, dim=dim, depth=depth, heads=dim // 64,
-                   mlp_ratio=state["blocks.0.mlp.fc1.weight"].shape[0] / dim, pos_grid=grid)
+        return cls(
+            image_size=grid * patch,
+            patch=patch,
+            dim=dim,
+            depth=depth,
+            heads=dim // 64,
+            mlp_ratio=state["blocks.0.mlp.fc1.weight"].shape[0] / dim,
+            pos_grid=grid,
+        )
 
 
 class _Attention(nn.Module):
-    def __init__(self, dim: int, heads: int):
+    def __init__(self, dim: int, heads: int) -> None:
         super().__init__()
         self.heads = heads
         self.qkv = nn.Linear(dim, 3 * dim)
@@ -88,7 +101,7 @@ class _Attention(nn.Module):
 
 
 class _LayerScale(nn.Module):
-    def __init__(self, dim: int):
+    def __init__(self, dim: int) -> None:
         super().__init__()
         self.gamma = nn.Parameter(torch.full((dim,), 1e-5))
 
@@ -97,7 +110,7 @@ class _LayerScale(nn.Module):
 
 
 class _Mlp(nn.Module):
-    def __init__(self, dim: int, hidden: int):
+    def __init__(self, dim: int, hidden: int) -> None:
         super().__init__()
         self.fc1, self.fc2 = nn.Linear(dim, hidden), nn.Linear(hidden, dim)
 
@@ -106,7 +119,7 @@ class _Mlp(nn.Module):
 
 
 class _Block(nn.Module):
-    def __init__(self, cfg: DinoV2Config):
+    def __init__(self, cfg: DinoV2Config) -> None:
         super().__init__()
         self.norm1, self.norm2 = nn.LayerNorm(cfg.dim, eps=1e-6), nn.LayerNorm(cfg.dim, eps=1e-6)
         self.attn = _Attention(cfg.dim, cfg.heads)
@@ -119,7 +132,7 @@ class _Block(nn.Module):
 
 
 class _PatchEmbed(nn.Module):
-    def __init__(self, cfg: DinoV2Config):
+    def __init__(self, cfg: DinoV2Config) -> None:
         super().__init__()
         self.proj = nn.Conv2d(3, cfg.dim, cfg.patch, cfg.patch)
 
@@ -130,7 +143,7 @@ class _PatchEmbed(nn.Module):
 class DinoV2Encoder(nn.Module):
     """(B, 3, H, W) in [-1, 1] (DINO-WM's mean = std = 0.5 normalisation) -> patch tokens (B, N, dim)."""
 
-    def __init__(self, cfg: DinoV2Config = DinoV2Config()):
+    def __init__(self, cfg: DinoV2Config = DinoV2Config()) -> None:
         super().__init__()
         self.cfg = cfg
         self.patch_embed = _PatchEmbed(cfg)
@@ -155,7 +168,7 @@ class DinoV2Encoder(nn.Module):
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         x = self.patch_embed(images)
-        side = int(math.isqrt(x.shape[1]))
+        side = math.isqrt(x.shape[1])
         x = torch.cat([self.cls_token.expand(x.shape[0], -1, -1), x], 1) + self.position(side)
         for block in self.blocks:
             x = block(x)

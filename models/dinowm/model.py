@@ -17,8 +17,14 @@ class DinoWM(NormalisedActions, nn.Module):
 
     name = "dinowm"
     NORMS = ("action_mean", "action_std", "proprio_mean", "proprio_std")
+    action_mean: torch.Tensor  # buffers (register_buffer), declared for the type checker
+    action_std: torch.Tensor
+    proprio_mean: torch.Tensor
+    proprio_std: torch.Tensor
+    provenance: dict  # set by the loader: where the weights came from
+    trained_env: str | None  # set by the loader: the env of the training data
 
-    def __init__(self, cfg: DinoWMConfig, norms: dict[str, np.ndarray] | None = None):
+    def __init__(self, cfg: DinoWMConfig, norms: dict[str, np.ndarray] | None = None) -> None:
         super().__init__()
         self.cfg = cfg
         self.encoder = make_encoder(cfg)
@@ -27,8 +33,12 @@ class DinoWM(NormalisedActions, nn.Module):
         self.env_action_dim = cfg.action_dim // cfg.frameskip
         self.digest = "untrained"
         norms = norms or {}
-        for key, size in (("action_mean", cfg.action_dim), ("action_std", cfg.action_dim),
-                          ("proprio_mean", cfg.proprio_dim), ("proprio_std", cfg.proprio_dim)):
+        for key, size in (
+            ("action_mean", cfg.action_dim),
+            ("action_std", cfg.action_dim),
+            ("proprio_mean", cfg.proprio_dim),
+            ("proprio_std", cfg.proprio_dim),
+        ):
             default = np.ones(size) if key.endswith("std") else np.zeros(size)
             self.register_buffer(key, torch.as_tensor(norms.get(key, default), dtype=torch.float32))
 
@@ -74,7 +84,10 @@ class DinoWM(NormalisedActions, nn.Module):
     @property
     def distance_doc(self) -> str:
         """What ``distance`` is, for reports: the planner's cost, which every stage measures in."""
-        return f"MSE over patch latents + alpha x proprioception-embedding MSE, alpha = {self.cfg.alpha:g} (the planner's cost)"
+        return (
+            f"MSE over patch latents + alpha x proprioception-embedding MSE, alpha = {self.cfg.alpha:g} "
+            "(the planner's cost)"
+        )
 
     def distance(self, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
         ta, pa = self.split(a)

@@ -25,7 +25,7 @@ import hashlib
 import pickle
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -36,14 +36,22 @@ from pytest_wmrobust.wm import CheckpointError, file_digest
 from ..actions import NormalisedActions
 from ..pixels import check_frames, dinowm_images
 from ..rollout import slide
-from .dinov2 import DinoV2Config, load_dinov2
+from .dinov2 import DinoV2Config, DinoV2Encoder, load_dinov2
 from .run_files import RunConfig, read_hydra, read_norms
 
 STUB_PREFIXES = ("models.", "torch.nn.", "torch.optim.", "torch.amp.", "torch.cuda.amp.", "accelerate.")
 STUB_NAMES = {("torch", "device")}  # accelerate's state records hold devices; a record is all they need to be
-TORCH_GLOBALS = {("torch._utils", n) for n in ("_rebuild_tensor_v2", "_rebuild_parameter", "_rebuild_parameter_with_state")}
-PLAIN_GLOBALS = {("collections", "OrderedDict"), ("collections", "defaultdict"), ("builtins", "dict"), ("builtins", "set"),
-                 ("builtins", "object"), ("copyreg", "_reconstructor")}  # containers only: none runs foreign code
+TORCH_GLOBALS = {
+    ("torch._utils", n) for n in ("_rebuild_tensor_v2", "_rebuild_parameter", "_rebuild_parameter_with_state")
+}
+PLAIN_GLOBALS = {
+    ("collections", "OrderedDict"),
+    ("collections", "defaultdict"),
+    ("builtins", "dict"),
+    ("builtins", "set"),
+    ("builtins", "object"),
+    ("copyreg", "_reconstructor"),
+}  # containers only: none runs foreign code
 
 
 class Pickled:
@@ -106,7 +114,7 @@ def state_dict_of(obj: Pickled, prefix: str = "") -> dict[str, torch.Tensor]:
 
 
 class _Attention(nn.Module):
-    def __init__(self, dim: int, heads: int, dim_head: int):
+    def __init__(self, dim: int, heads: int, dim_head: int) -> None:
         super().__init__()
         self.heads = heads
         self.norm = nn.LayerNorm(dim)
@@ -121,24 +129,32 @@ class _Attention(nn.Module):
 
 
 class _FeedForward(nn.Module):
-    def __init__(self, dim: int, hidden: int):
+    def __init__(self, dim: int, hidden: int) -> None:
         super().__init__()
-        self.net = nn.Sequential(nn.LayerNorm(dim), nn.Linear(dim, hidden), nn.GELU(), nn.Dropout(0.0),
-                                 nn.Linear(hidden, dim), nn.Dropout(0.0))
+        self.net = nn.Sequential(
+            nn.LayerNorm(dim),
+            nn.Linear(dim, hidden),
+            nn.GELU(),
+            nn.Dropout(0.0),
+            nn.Linear(hidden, dim),
+            nn.Dropout(0.0),
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x)
 
 
 class _Transformer(nn.Module):
-    def __init__(self, dim: int, depth: int, heads: int, dim_head: int, mlp: int):
+    def __init__(self, dim: int, depth: int, heads: int, dim_head: int, mlp: int) -> None:
         super().__init__()
         self.norm = nn.LayerNorm(dim)
-        self.layers = nn.ModuleList(nn.ModuleList([_Attention(dim, heads, dim_head), _FeedForward(dim, mlp)])
-                                    for _ in range(depth))
+        self.layers = nn.ModuleList(
+            nn.ModuleList([_Attention(dim, heads, dim_head), _FeedForward(dim, mlp)]) for _ in range(depth)
+        )
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        for attn, ff in self.layers:
+        for layer in self.layers:
+            attn, ff = cast(nn.ModuleList, layer)  # (attention, feed-forward), in the official key layout
             x = attn(x, mask) + x
             x = ff(x) + x
         return self.norm(x)
@@ -147,7 +163,7 @@ class _Transformer(nn.Module):
 class ViTPredictor(nn.Module):
     """The official predictor's layout: learned positions over frames x patches, a frame-causal transformer."""
 
-    def __init__(self, patches: int, frames: int, dim: int, depth: int, heads: int, dim_head: int, mlp: int):
+    def __init__(self, patches: int, frames: int, dim: int, depth: int, heads: int, dim_head: int, mlp: int) -> None:
         super().__init__()
         self.patches = patches
         self.pos_embedding = nn.Parameter(torch.zeros(1, frames * patches, dim))
@@ -162,7 +178,7 @@ class ViTPredictor(nn.Module):
 class ProprioceptiveEmbedding(nn.Module):
     """The official 1x1 Conv1d embedding of proprioception or frameskip action blocks."""
 
-    def __init__(self, in_chans: int, emb_dim: int):
+    def __init__(self, in_chans: int, emb_dim: int) -> None:
         super().__init__()
         self.patch_embed = nn.Conv1d(in_chans, emb_dim, kernel_size=1, stride=1)
 
@@ -200,8 +216,15 @@ class OfficialDinoWM(NormalisedActions, nn.Module):
 
     name = "dinowm"
     NORMS = ("action_mean", "action_std", "proprio_mean", "proprio_std")
+    action_mean: torch.Tensor  # buffers (register_buffer), declared for the type checker
+    action_std: torch.Tensor
+    proprio_mean: torch.Tensor
+    proprio_std: torch.Tensor
+    provenance: dict  # set by the loader: where the weights came from
 
-    def __init__(self, shapes: OfficialShapes, encoder: nn.Module, norms: dict[str, np.ndarray], alpha: float = 1.0):
+    def __init__(
+        self, shapes: OfficialShapes, encoder: nn.Module, norms: dict[str, np.ndarray], alpha: float = 1.0
+    ) -> None:
         super().__init__()
         s = self.shapes = shapes
         self.encoder = encoder
@@ -211,8 +234,12 @@ class OfficialDinoWM(NormalisedActions, nn.Module):
         self.history, self.frameskip, self.alpha = s.frames, s.frameskip, alpha
         self.env_action_dim = s.action_in // s.frameskip
         self.digest = "untrained"
-        for key, size in (("action_mean", s.action_in), ("action_std", s.action_in), ("proprio_mean", s.proprio_in),
-                          ("proprio_std", s.proprio_in)):
+        for key, size in (
+            ("action_mean", s.action_in),
+            ("action_std", s.action_in),
+            ("proprio_mean", s.proprio_in),
+            ("proprio_std", s.proprio_in),
+        ):
             default = np.ones(size) if key.endswith("std") else np.zeros(size)
             self.register_buffer(key, torch.as_tensor(norms.get(key, default), dtype=torch.float32))
 
@@ -225,8 +252,10 @@ class OfficialDinoWM(NormalisedActions, nn.Module):
             raise ValueError("an official dinowm checkpoint needs proprioception with every frame")
         p = np.asarray(proprio, np.float32)
         if p.shape != (b, t, s.proprio_in):
-            raise ValueError(f"dinowm.encode: proprio of shape {p.shape}, expected ({b}, {t}, {s.proprio_in}) for "
-                             f"frames of shape {frames.shape}")
+            raise ValueError(
+                f"dinowm.encode: proprio of shape {p.shape}, expected ({b}, {t}, {s.proprio_in}) for "
+                f"frames of shape {frames.shape}"
+            )
         visual = self.encoder(dinowm_images(frames, s.img_size, s.encoder_size, device)).reshape(b, t, s.patches, -1)
         emb = self.proprio_encoder((torch.from_numpy(p).to(device) - self.proprio_mean) / self.proprio_std)
         return torch.cat([visual, emb[:, :, None].expand(-1, -1, s.patches, -1)], -1).reshape(b, t, -1)
@@ -247,8 +276,10 @@ class OfficialDinoWM(NormalisedActions, nn.Module):
     @property
     def distance_doc(self) -> str:
         """What ``distance`` is, for reports: the planner's cost, which every stage measures in."""
-        return (f"MSE over patch latents + alpha x MSE of patch 0's proprioception embedding, alpha = {self.alpha:g} "
-                "(DINO-WM's objective_fn_last; the planner's cost)")
+        return (
+            f"MSE over patch latents + alpha x MSE of patch 0's proprioception embedding, alpha = {self.alpha:g} "
+            "(DINO-WM's objective_fn_last; the planner's cost)"
+        )
 
     def distance(self, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
         p, d = self.shapes.patches, self.shapes.visual_dim
@@ -257,7 +288,7 @@ class OfficialDinoWM(NormalisedActions, nn.Module):
 
 
 def _check_container(path: Path) -> None:
-    """Refuse, before a byte is unpickled, every checkpoint container whose pickles would bypass the restricted unpickler.
+    """Refuse, before a byte is unpickled, every checkpoint container whose pickles bypass the restricted unpickler.
 
     Only torch's zip format hands its one pickle (``data.pkl``) to ``pickle_module``. Its legacy (non-zip) format
     unpickles header and storage records with a reader of its own, and a TorchScript archive (``code/``,
@@ -266,26 +297,32 @@ def _check_container(path: Path) -> None:
     import zipfile
 
     if not zipfile.is_zipfile(path):
-        raise CheckpointError(f"{path}: refused: not torch's zip checkpoint format (a legacy torch file or a raw pickle "
-                              "is unpickled outside the restricted reader); re-save it with torch.save from torch >= 1.6")
+        raise CheckpointError(
+            f"{path}: refused: not torch's zip checkpoint format (a legacy torch file or a raw pickle "
+            "is unpickled outside the restricted reader); re-save it with torch.save from torch >= 1.6"
+        )
     with zipfile.ZipFile(path) as archive:
         names = archive.namelist()
     pickles = [n for n in names if n.endswith(".pkl")]
     if any("/code/" in f"/{n}" or n.endswith("constants.pkl") for n in names):
-        raise CheckpointError(f"{path}: refused: a TorchScript archive (its code runs when it loads); DINO-WM saves "
-                              "with torch.save")
+        raise CheckpointError(
+            f"{path}: refused: a TorchScript archive (its code runs when it loads); DINO-WM saves with torch.save"
+        )
     if [n.split("/")[-1] for n in pickles] != ["data.pkl"]:
         raise CheckpointError(f"{path}: refused: a torch checkpoint holds one pickle, data.pkl; found {pickles}")
 
 
-def _shapes(ckpt: Path, cfg: RunConfig | None, states: dict[str, dict[str, torch.Tensor]], encoder: nn.Module
-            ) -> tuple[OfficialShapes | None, list[str]]:
+def _shapes(
+    ckpt: Path, cfg: RunConfig | None, states: dict[str, dict[str, torch.Tensor]], encoder: DinoV2Encoder
+) -> tuple[OfficialShapes | None, list[str]]:
     """The layout the weights and ``hydra.yaml`` describe together, and each way they disagree."""
     pred, act, prop = states["predictor"], states["action_encoder"], states["proprio_encoder"]
     need = ("pos_embedding", "transformer.layers.0.0.to_qkv.weight", "transformer.layers.0.1.net.1.weight")
-    lacking = [k for k in need if k not in pred] + [f"{part}.patch_embed.weight" for part, st in
-                                                     (("action_encoder", act), ("proprio_encoder", prop))
-                                                     if "patch_embed.weight" not in st]
+    lacking = [k for k in need if k not in pred] + [
+        f"{part}.patch_embed.weight"
+        for part, st in (("action_encoder", act), ("proprio_encoder", prop))
+        if "patch_embed.weight" not in st
+    ]
     if lacking:
         return None, [f"{ckpt.name} lacks {', '.join(lacking)}, which the official modules have"]
     if cfg is None:
@@ -296,16 +333,25 @@ def _shapes(ckpt: Path, cfg: RunConfig | None, states: dict[str, dict[str, torch
     side, visual = cfg.img_size // 16, encoder.cfg.dim
     problems = []
     if pos.shape[1] != cfg.num_hist * side * side:
-        problems.append(f"predictor.pos_embedding covers {pos.shape[1]} tokens, but num_hist {cfg.num_hist} x "
-                        f"(img_size {cfg.img_size} // 16)^2 patches = {cfg.num_hist * side * side}")
+        problems.append(
+            f"predictor.pos_embedding covers {pos.shape[1]} tokens, but num_hist {cfg.num_hist} x "
+            f"(img_size {cfg.img_size} // 16)^2 patches = {cfg.num_hist * side * side}"
+        )
     if pos.shape[2] != visual + act_emb + prop_emb:
-        problems.append(f"predictor width {pos.shape[2]} != DINOv2 width {visual} + action embedding {act_emb} + "
-                        f"proprio embedding {prop_emb} (is it the run's DINOv2?)")
+        problems.append(
+            f"predictor width {pos.shape[2]} != DINOv2 width {visual} + action embedding {act_emb} + "
+            f"proprio embedding {prop_emb} (is it the run's DINOv2?)"
+        )
     if qkv.shape[0] % (3 * cfg.heads) or (cfg.dim_head or 64) != qkv.shape[0] // (3 * cfg.heads):
-        problems.append(f"to_qkv has {qkv.shape[0]} rows, not 3 x predictor.heads {cfg.heads} x dim_head "
-                        f"{cfg.dim_head or 64}{'' if cfg.dim_head else ' (the ViTPredictor default)'}")
-    for field, found, wanted in (("predictor.depth", depth, cfg.depth), ("action_emb_dim", act_emb, cfg.action_emb),
-                                 ("proprio_emb_dim", prop_emb, cfg.proprio_emb)):
+        problems.append(
+            f"to_qkv has {qkv.shape[0]} rows, not 3 x predictor.heads {cfg.heads} x dim_head "
+            f"{cfg.dim_head or 64}{'' if cfg.dim_head else ' (the ViTPredictor default)'}"
+        )
+    for field, found, wanted in (
+        ("predictor.depth", depth, cfg.depth),
+        ("action_emb_dim", act_emb, cfg.action_emb),
+        ("proprio_emb_dim", prop_emb, cfg.proprio_emb),
+    ):
         if wanted is not None and found != wanted:
             problems.append(f"hydra.yaml {field} {wanted}, the weights have {found}")
     if act_in % cfg.frameskip:
@@ -313,20 +359,35 @@ def _shapes(ckpt: Path, cfg: RunConfig | None, states: dict[str, dict[str, torch
     if problems:
         return None, problems
     return OfficialShapes(
-        patches=side * side, frames=cfg.num_hist, dim=pos.shape[2], depth=depth, heads=cfg.heads,
-        dim_head=qkv.shape[0] // 3 // cfg.heads, mlp=pred["transformer.layers.0.1.net.1.weight"].shape[0],
-        action_in=act_in, action_emb=act_emb, proprio_in=prop_in, proprio_emb=prop_emb, frameskip=cfg.frameskip,
-        visual_dim=visual, img_size=cfg.img_size, encoder_size=side * encoder.cfg.patch), []
+        patches=side * side,
+        frames=cfg.num_hist,
+        dim=pos.shape[2],
+        depth=depth,
+        heads=cfg.heads,
+        dim_head=qkv.shape[0] // 3 // cfg.heads,
+        mlp=pred["transformer.layers.0.1.net.1.weight"].shape[0],
+        action_in=act_in,
+        action_emb=act_emb,
+        proprio_in=prop_in,
+        proprio_emb=prop_emb,
+        frameskip=cfg.frameskip,
+        visual_dim=visual,
+        img_size=cfg.img_size,
+        encoder_size=side * encoder.cfg.patch,
+    ), []
 
 
-def load_run_folder(folder: Path, dinov2: Path, device: str = "cpu", dinov2_cfg: DinoV2Config | None = None
-                    ) -> OfficialDinoWM:
+def load_run_folder(
+    folder: Path, dinov2: Path, device: str = "cpu", dinov2_cfg: DinoV2Config | None = None
+) -> OfficialDinoWM:
     """An official DINO-WM run folder with a local DINOv2 hub state dict for its encoder (shapes read off the file
     unless ``dinov2_cfg`` gives them); ``CheckpointError`` listing everything that does not fit."""
     hydra, ckpt = folder / "hydra.yaml", folder / "checkpoints" / "model_latest.pth"
     for p in (hydra, ckpt):
         if not p.is_file():
-            raise CheckpointError(f"{folder}: an official DINO-WM run folder needs {p.relative_to(folder)}, which is missing")
+            raise CheckpointError(
+                f"{folder}: an official DINO-WM run folder needs {p.relative_to(folder)}, which is missing"
+            )
     cfg, problems = read_hydra(hydra)
     _check_container(ckpt)
     try:
@@ -343,11 +404,15 @@ def load_run_folder(folder: Path, dinov2: Path, device: str = "cpu", dinov2_cfg:
     states = {k: state_dict_of(blob[k]) for k in parts}
     encoder = load_dinov2(dinov2, dinov2_cfg, device)
     shapes, more = _shapes(ckpt, cfg, states, encoder)
-    if problems + more:
-        raise CheckpointError(f"{folder}: does not fit an official DINO-WM run (ViT predictor, concat_dim 1, DINOv2 "
-                              f"patch tokens): {'; '.join(problems + more)}")
+    if problems + more or shapes is None:  # (no shapes: problems say why)
+        raise CheckpointError(
+            f"{folder}: does not fit an official DINO-WM run (ViT predictor, concat_dim 1, DINOv2 "
+            f"patch tokens): {'; '.join(problems + more)}"
+        )
     norms_file = folder / "wmrobust-norms.json"
-    norms = read_norms(norms_file, shapes.frameskip, shapes.action_in, shapes.proprio_in) if norms_file.is_file() else {}
+    norms = (
+        read_norms(norms_file, shapes.frameskip, shapes.action_in, shapes.proprio_in) if norms_file.is_file() else {}
+    )
     model = OfficialDinoWM(shapes, encoder, norms).to(device)
     from ..checkpoint import check_state_dict
 
@@ -355,11 +420,15 @@ def load_run_folder(folder: Path, dinov2: Path, device: str = "cpu", dinov2_cfg:
         check_state_dict(ckpt, getattr(model, part), states[part])
         getattr(model, part).load_state_dict(states[part])
     files = [ckpt, dinov2] + ([norms_file] if norms else [])
-    model.provenance = {"source": str(folder), "format": "official DINO-WM run folder", "epoch": blob.get("epoch"),
-                        "dinov2": str(dinov2), "normalisation": "wmrobust-norms.json" if norms else
-                        "identity (no wmrobust-norms.json)",
-                        "preprocessing": f"DINO-WM's: /255, Resize({shapes.img_size}) + CenterCrop, Normalize(0.5, 0.5), "
-                                         f"Resize({shapes.encoder_size}), bilinear with antialias",
-                        "ignored": sorted(str(k) for k in blob if k not in (*parts, "epoch"))}
+    model.provenance = {
+        "source": str(folder),
+        "format": "official DINO-WM run folder",
+        "epoch": blob.get("epoch"),
+        "dinov2": str(dinov2),
+        "normalisation": "wmrobust-norms.json" if norms else "identity (no wmrobust-norms.json)",
+        "preprocessing": f"DINO-WM's: /255, Resize({shapes.img_size}) + CenterCrop, Normalize(0.5, 0.5), "
+        f"Resize({shapes.encoder_size}), bilinear with antialias",
+        "ignored": sorted(str(k) for k in blob if k not in (*parts, "epoch")),
+    }
     model.digest = hashlib.sha256(" ".join(file_digest(f) for f in files).encode()).hexdigest()
     return model.eval()

@@ -64,7 +64,9 @@ def read_hydra(path: Path) -> tuple[RunConfig | None, list[str]]:
     try:
         fields = yaml_scalars(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError as err:
-        raise CheckpointError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start}); hydra writes UTF-8 YAML") from None
+        raise CheckpointError(
+            f"{path}: not UTF-8 text ({err.reason} at byte {err.start}); hydra writes UTF-8 YAML"
+        ) from None
     problems, ints = [], {}
     for key in REQUIRED + OPTIONAL:
         value = fields.get(key)
@@ -80,8 +82,9 @@ def read_hydra(path: Path) -> tuple[RunConfig | None, list[str]]:
             problems.append(f"hydra.yaml {key}: {fields[key]} ({meaning}) is not supported; {wanted} is")
     if any(k not in ints for k in REQUIRED):
         return None, problems
-    return RunConfig(ints["frameskip"], ints["num_hist"], ints["img_size"], ints["predictor.heads"],
-                     *(ints.get(k) for k in OPTIONAL)), problems
+    return RunConfig(
+        ints["frameskip"], ints["num_hist"], ints["img_size"], ints["predictor.heads"], *(ints.get(k) for k in OPTIONAL)
+    ), problems
 
 
 def read_norms(path: Path, frameskip: int, action_in: int, proprio_in: int) -> dict[str, np.ndarray]:
@@ -89,9 +92,11 @@ def read_norms(path: Path, frameskip: int, action_in: int, proprio_in: int) -> d
     per block entry; proprio per dimension); ``CheckpointError`` listing every key or shape that does not fit."""
     env_action = action_in // frameskip
     allowed = {"action": sorted({env_action, action_in}), "proprio": [proprio_in]}
-    expected = (f"expected action_mean, action_std of length {' or '.join(map(str, allowed['action']))} (per env "
-                f"action dimension, or per entry of a {frameskip}-step block) and proprio_mean, proprio_std of length "
-                f"{proprio_in}, stds > 0")
+    expected = (
+        f"expected action_mean, action_std of length {' or '.join(map(str, allowed['action']))} (per env "
+        f"action dimension, or per entry of a {frameskip}-step block) and proprio_mean, proprio_std of length "
+        f"{proprio_in}, stds > 0"
+    )
     try:
         raw = json.loads(path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
@@ -112,7 +117,9 @@ def read_norms(path: Path, frameskip: int, action_in: int, proprio_in: int) -> d
         if value.ndim != 1 or value.size not in sizes:
             problems.append(f"{key}: shape {value.shape}, allowed {' or '.join(f'({n},)' for n in sizes)}")
         elif not np.isfinite(value).all() or (key.endswith("std") and (value <= 0).any()):
-            problems.append(f"{key}: {value.tolist()} has entries that are not finite{' or not > 0' * key.endswith('std')}")
+            problems.append(
+                f"{key}: {value.tolist()} has entries that are not finite{' or not > 0' * key.endswith('std')}"
+            )
         else:
             norms[key] = np.tile(value, action_in // value.size) if key.startswith("action") else value
     if problems:

@@ -18,6 +18,7 @@ from torch import nn
 
 from ..vit import Attention, PatchViT, frame_causal_mask
 
+
 @dataclass(frozen=True)
 class LeWMConfig:
     """Every shape of the model; stored in checkpoints and checked on load."""
@@ -51,14 +52,17 @@ class LeWMConfig:
     def to_dict(self) -> dict:
         return asdict(self)
 
+
 class Encoder(PatchViT):
     """ViT over patches plus a CLS token; the CLS output through a BatchNorm1d projector is the frame's embedding."""
 
-    def __init__(self, cfg: LeWMConfig):
+    def __init__(self, cfg: LeWMConfig) -> None:
         super().__init__(cfg.image_size, cfg.patch, cfg.encoder_dim, cfg.encoder_depth, cfg.encoder_heads, cls=True)
         self.cfg = cfg
         self.projector = nn.Sequential(
-            nn.Linear(cfg.encoder_dim, cfg.projector_hidden), nn.BatchNorm1d(cfg.projector_hidden), nn.GELU(),
+            nn.Linear(cfg.encoder_dim, cfg.projector_hidden),
+            nn.BatchNorm1d(cfg.projector_hidden),
+            nn.GELU(),
             nn.Linear(cfg.projector_hidden, cfg.embed_dim),
         )
 
@@ -66,29 +70,34 @@ class Encoder(PatchViT):
         """(B, 3, H, W) in [-1, 1] -> (B, embed_dim)."""
         return self.projector(self.trunk(self.tokens(images))[:, 0])
 
+
 class AdaLNBlock(nn.Module):
     """Transformer block whose norms are shifted, scaled and gated by the condition; gates start at zero."""
 
-    def __init__(self, dim: int, heads: int, mlp_ratio: float, dropout: float):
+    def __init__(self, dim: int, heads: int, mlp_ratio: float, dropout: float) -> None:
         super().__init__()
         self.norm1 = nn.LayerNorm(dim, elementwise_affine=False)
         self.attn = Attention(dim, heads, dropout)
         self.norm2 = nn.LayerNorm(dim, elementwise_affine=False)
         hidden = int(dim * mlp_ratio)
         self.mlp = nn.Sequential(nn.Linear(dim, hidden), nn.GELU(), nn.Dropout(dropout), nn.Linear(hidden, dim))
-        self.modulation = nn.Sequential(nn.SiLU(), nn.Linear(dim, 6 * dim))
-        nn.init.zeros_(self.modulation[1].weight)
-        nn.init.zeros_(self.modulation[1].bias)
+        gates = nn.Linear(dim, 6 * dim)
+        self.modulation = nn.Sequential(nn.SiLU(), gates)
+        nn.init.zeros_(gates.weight)
+        nn.init.zeros_(gates.bias)
 
     def forward(self, x: torch.Tensor, cond: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         shift1, scale1, gate1, shift2, scale2, gate2 = self.modulation(cond).chunk(6, -1)
         x = x + gate1 * self.attn(self.norm1(x) * (1 + scale1) + shift1, mask)
         return x + gate2 * self.mlp(self.norm2(x) * (1 + scale2) + shift2)
 
+
 class Predictor(nn.Module):
     """Embeddings of frames 0..T-1 and their action blocks -> predicted embeddings of frames 1..T (causal)."""
 
-    def __init__(self, cfg: LeWMConfig):
+    mask: torch.Tensor  # a buffer (register_buffer)
+
+    def __init__(self, cfg: LeWMConfig) -> None:
         super().__init__()
         self.cfg = cfg
         dim = cfg.predictor_dim
@@ -111,6 +120,7 @@ class Predictor(nn.Module):
         for block in self.blocks:
             x = block(x, cond, mask)
         return self.out(self.norm(x))
+
 
 def sigreg(z: torch.Tensor, directions: int, generator: torch.Generator | None = None, knots: int = 17) -> torch.Tensor:
     """SIGReg: mean over random unit directions of the Epps-Pulley statistic of ``z`` (N, D) projected on them.

@@ -36,7 +36,7 @@ def save_checkpoint(model: LeWM, path: Path, provenance: dict) -> Path:
 
 
 def load_checkpoint(path: Path, device: str = "cpu") -> LeWM | UpstreamLeWM:
-    """The LeWM at ``path`` (file of ours, folder, or stable-worldmodel folder); ``CheckpointError`` naming what does not fit."""
+    """The LeWM at ``path`` (our file or a stable-worldmodel folder); ``CheckpointError`` names what does not fit."""
     if is_stable_worldmodel(path):
         return load_stable_worldmodel(path, device)
     if path.is_dir():
@@ -68,7 +68,10 @@ def load_folder(folder: Path, device: str = "cpu") -> LeWM:
     model = LeWM(LeWMConfig(**raw), norms or None).to(device)
     check_state_dict(weights_path, model, state, skip=LeWM.NORMS)
     model.load_state_dict(state, strict=False)
-    model.provenance = {"source": str(folder), "format": "stable-worldmodel (weights.pt + config.json)",
-                        "normalisation": "from weights.pt" if norms else "identity (none in weights.pt)"}
+    model.provenance = {
+        "source": str(folder),
+        "format": "stable-worldmodel (weights.pt + config.json)",
+        "normalisation": "from weights.pt" if norms else "identity (none in weights.pt)",
+    }
     model.digest = file_digest(weights_path)
     return model.eval()

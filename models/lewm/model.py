@@ -17,8 +17,12 @@ class LeWM(NormalisedActions, nn.Module):
 
     name = "lewm"
     NORMS = ("action_mean", "action_std")
+    action_mean: torch.Tensor  # buffers (register_buffer), declared for the type checker
+    action_std: torch.Tensor
+    provenance: dict  # set by the loader: where the weights came from
+    trained_env: str | None  # set by the loader: the env of the training data
 
-    def __init__(self, cfg: LeWMConfig, norms: dict[str, np.ndarray] | None = None):
+    def __init__(self, cfg: LeWMConfig, norms: dict[str, np.ndarray] | None = None) -> None:
         super().__init__()
         self.cfg = cfg
         self.encoder = Encoder(cfg)
@@ -27,8 +31,12 @@ class LeWM(NormalisedActions, nn.Module):
         self.env_action_dim = cfg.action_dim // cfg.frameskip
         self.digest = "untrained"
         norms = norms or {}
-        self.register_buffer("action_mean", torch.as_tensor(norms.get("action_mean", np.zeros(cfg.action_dim)), dtype=torch.float32))
-        self.register_buffer("action_std", torch.as_tensor(norms.get("action_std", np.ones(cfg.action_dim)), dtype=torch.float32))
+        self.register_buffer(
+            "action_mean", torch.as_tensor(norms.get("action_mean", np.zeros(cfg.action_dim)), dtype=torch.float32)
+        )
+        self.register_buffer(
+            "action_std", torch.as_tensor(norms.get("action_std", np.ones(cfg.action_dim)), dtype=torch.float32)
+        )
 
     def embed(self, frames: np.ndarray) -> torch.Tensor:
         """uint8 (B, T, h, w, 3) -> (B, T, D), with gradients (training)."""
@@ -38,7 +46,7 @@ class LeWM(NormalisedActions, nn.Module):
     # -- the WorldModel interface ------------------------------------------------------------
     @torch.no_grad()
     def encode(self, frames: np.ndarray, proprio: np.ndarray | None = None) -> torch.Tensor:
-        """Frames (B, T, h, w, 3) uint8 -> embeddings (B, T, D); ``proprio`` is accepted and unused (LeWM sees pixels)."""
+        """Frames (B, T, h, w, 3) uint8 -> embeddings (B, T, D); ``proprio`` is accepted, unused (LeWM sees pixels)."""
         return self.embed(check_frames(self.name, frames))
 
     @torch.no_grad()

@@ -24,21 +24,22 @@ from pytest_wmrobust.data import Dataset
 from pytest_wmrobust.progress import Progress
 from pytest_wmrobust.training import Run, Windows, normalisation, provenance, set_lr, warmup_cosine, write_provenance
 
-from .checkpoint import save_checkpoint
 from .architecture import LeWMConfig, sigreg
+from .checkpoint import save_checkpoint
 from .model import LeWM
 
 
-
-
-def losses(model: LeWM, frames: np.ndarray, actions: torch.Tensor, rollout: int,
-           generator: torch.Generator) -> dict[str, torch.Tensor]:
+def losses(
+    model: LeWM, frames: np.ndarray, actions: torch.Tensor, rollout: int, generator: torch.Generator
+) -> dict[str, torch.Tensor]:
     """Prediction, open-loop and SIGReg terms for windows of frames (B, K, s, s, 3) and action blocks (B, K-1, A)."""
     h, cfg = model.history, model.cfg
     emb = model.embed(frames)
     pred = model.predictor(emb[:, :h], actions[:, :h])
-    out = {"prediction": F.mse_loss(pred, emb[:, 1 : h + 1]),
-           "sigreg": sigreg(emb.flatten(0, 1), cfg.sigreg_directions, generator)}
+    out = {
+        "prediction": F.mse_loss(pred, emb[:, 1 : h + 1]),
+        "sigreg": sigreg(emb.flatten(0, 1), cfg.sigreg_directions, generator),
+    }
     if rollout:
         ahead = model.unroll(emb[:, :h], actions[:, : h - 1], actions[:, h - 1 : h - 1 + rollout])
         out["open_loop"] = F.mse_loss(ahead, emb[:, h : h + rollout])
@@ -55,8 +56,8 @@ def fit(data: Dataset, run: Run, cfg: LeWMConfig, steps: int, batch: int, lr: fl
     train, val = Windows(train_eps, k, cfg.frameskip), Windows(val_eps, k, cfg.frameskip)
     model = LeWM(cfg, norms)
     mean, std = model.action_mean, model.action_std
-    _, val_frames, _, val_actions = val.batch(np.random.default_rng(0), 256)
-    val_actions = (torch.from_numpy(val_actions) - mean) / std
+    _, val_frames, _, val_blocks = val.batch(np.random.default_rng(0), 256)
+    val_actions = (torch.from_numpy(val_blocks) - mean) / std
     opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=lr, weight_decay=0.05)
     state = run.load("fit")
     step = 0
@@ -69,8 +70,9 @@ def fit(data: Dataset, run: Run, cfg: LeWMConfig, steps: int, batch: int, lr: fl
             set_lr(opt, warmup_cosine(lr, step, steps, warmup=300))
             model.train()
             _, frames, _, actions = train.batch(np.random.default_rng([3, step]), batch)
-            terms = losses(model, frames, (torch.from_numpy(actions) - mean) / std, rollout,
-                           torch.Generator().manual_seed(step))
+            terms = losses(
+                model, frames, (torch.from_numpy(actions) - mean) / std, rollout, torch.Generator().manual_seed(step)
+            )
             opt.zero_grad()
             terms["total"].backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -82,10 +84,23 @@ def fit(data: Dataset, run: Run, cfg: LeWMConfig, steps: int, batch: int, lr: fl
                     v = losses(model, val_frames, val_actions, rollout, torch.Generator().manual_seed(0))
                     emb = model.embed(val_frames)
                     copy = float(F.mse_loss(emb[:, cfg.history - 1], emb[:, cfg.history]))
-                run.log("fit", step=step, train_loss=terms["total"].item(),
-                        **{f"val_{name}": float(t) for name, t in v.items()}, copy_last_baseline=copy)
-                run.save("fit", {"model": model.state_dict(), "opt": opt.state_dict(), "step": step, "rollout": rollout,
-                                 "config": cfg.to_dict()})
+                run.log(
+                    "fit",
+                    step=step,
+                    train_loss=terms["total"].item(),
+                    **{f"val_{name}": float(t) for name, t in v.items()},
+                    copy_last_baseline=copy,
+                )
+                run.save(
+                    "fit",
+                    {
+                        "model": model.state_dict(),
+                        "opt": opt.state_dict(),
+                        "step": step,
+                        "rollout": rollout,
+                        "config": cfg.to_dict(),
+                    },
+                )
             bar.update(1, extra=f"loss {terms['total'].item():.4f}")
 
 
@@ -96,19 +111,29 @@ def export(data: Dataset, run: Run, cfg: LeWMConfig, out: Path, argv: list[str],
     model = LeWM(LeWMConfig(**state["config"]))
     model.load_state_dict(state["model"])
     last = run.history("fit")[-1]
-    record = provenance(data, [
-        f"python -m pytest_wmrobust.models.lewm.train fit --data {data.root} --run {run.root} --steps {state['step']} "
-        f"--rollout {state['rollout']}",
-        "python -m pytest_wmrobust.models.lewm.train " + " ".join(argv),
-    ], evaluation, steps=state["step"], val_prediction_loss=last["val_prediction"], val_sigreg=last["val_sigreg"],
-        val_open_loop_loss=last.get("val_open_loop"), copy_last_baseline=last["copy_last_baseline"])
+    record = provenance(
+        data,
+        [
+            f"python -m pytest_wmrobust.models.lewm.train fit --data {data.root} --run {run.root} "
+            f"--steps {state['step']} --rollout {state['rollout']}",
+            "python -m pytest_wmrobust.models.lewm.train " + " ".join(argv),
+        ],
+        evaluation,
+        steps=state["step"],
+        val_prediction_loss=last["val_prediction"],
+        val_sigreg=last["val_sigreg"],
+        val_open_loop_loss=last.get("val_open_loop"),
+        copy_last_baseline=last["copy_last_baseline"],
+    )
     save_checkpoint(model, out, record)
     write_provenance(out, record)
     print(json.dumps(record, indent=1))
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m pytest_wmrobust.models.lewm.train", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m pytest_wmrobust.models.lewm.train", description=__doc__.splitlines()[0]
+    )
     parser.add_argument("stage", choices=("fit", "export"))
     parser.add_argument("--data", type=Path, required=True)
     parser.add_argument("--run", type=Path, required=True)

@@ -85,13 +85,13 @@ class UpstreamShapes:
 
 # -- encoder: transformers' ViTModel ----------------------------------------------------------------------
 class _PatchEmbeddings(nn.Module):
-    def __init__(self, s: UpstreamShapes):
+    def __init__(self, s: UpstreamShapes) -> None:
         super().__init__()
         self.projection = nn.Conv2d(3, s.vit_dim, kernel_size=s.patch_size, stride=s.patch_size)
 
 
 class _Embeddings(nn.Module):
-    def __init__(self, s: UpstreamShapes):
+    def __init__(self, s: UpstreamShapes) -> None:
         super().__init__()
         self.cls_token = nn.Parameter(torch.zeros(1, 1, s.vit_dim))
         self.mask_token = nn.Parameter(torch.zeros(1, 1, s.vit_dim)) if s.mask_token else None  # unused at inference
@@ -105,7 +105,7 @@ class _Embeddings(nn.Module):
 
 
 class _ViTAttention(nn.Module):
-    def __init__(self, s: UpstreamShapes):
+    def __init__(self, s: UpstreamShapes) -> None:
         super().__init__()
         self.heads = s.vit_heads
         self.q_proj = nn.Linear(s.vit_dim, s.vit_dim, bias=s.qkv_bias)
@@ -115,12 +115,15 @@ class _ViTAttention(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         b, n, d = x.shape
-        q, k, v = (p(x).view(b, n, self.heads, d // self.heads).transpose(1, 2) for p in (self.q_proj, self.k_proj, self.v_proj))
+        q, k, v = (
+            p(x).view(b, n, self.heads, d // self.heads).transpose(1, 2)
+            for p in (self.q_proj, self.k_proj, self.v_proj)
+        )
         return self.o_proj(F.scaled_dot_product_attention(q, k, v).transpose(1, 2).reshape(b, n, d))
 
 
 class _ViTMLP(nn.Module):
-    def __init__(self, s: UpstreamShapes):
+    def __init__(self, s: UpstreamShapes) -> None:
         super().__init__()
         self.fc1 = nn.Linear(s.vit_dim, s.vit_mlp)
         self.fc2 = nn.Linear(s.vit_mlp, s.vit_dim)
@@ -130,7 +133,7 @@ class _ViTMLP(nn.Module):
 
 
 class _ViTLayer(nn.Module):
-    def __init__(self, s: UpstreamShapes):
+    def __init__(self, s: UpstreamShapes) -> None:
         super().__init__()
         self.attention = _ViTAttention(s)
         self.layernorm_before = nn.LayerNorm(s.vit_dim, eps=s.vit_eps)
@@ -145,7 +148,7 @@ class _ViTLayer(nn.Module):
 class ViTEncoder(nn.Module):
     """transformers' ``ViTModel`` without pooler: (N, 3, S, S) normalised images -> (N, 1 + patches, dim)."""
 
-    def __init__(self, s: UpstreamShapes):
+    def __init__(self, s: UpstreamShapes) -> None:
         super().__init__()
         self.embeddings = _Embeddings(s)
         self.layers = nn.ModuleList(_ViTLayer(s) for _ in range(s.vit_depth))
@@ -160,7 +163,7 @@ class ViTEncoder(nn.Module):
 
 # -- predictor, action embedder, MLPs: stable_worldmodel/wm/lewm/module.py -------------------------------------
 class _Attention(nn.Module):
-    def __init__(self, dim: int, heads: int, dim_head: int):
+    def __init__(self, dim: int, heads: int, dim_head: int) -> None:
         super().__init__()
         inner = heads * dim_head
         self.heads = heads
@@ -176,10 +179,12 @@ class _Attention(nn.Module):
 
 
 class _FeedForward(nn.Module):
-    def __init__(self, dim: int, hidden: int):
+    def __init__(self, dim: int, hidden: int) -> None:
         super().__init__()
         # index 3 is upstream's dropout (identity at inference), so the second Linear keeps its key ``net.4``
-        self.net = nn.Sequential(nn.LayerNorm(dim), nn.Linear(dim, hidden), nn.GELU(), nn.Identity(), nn.Linear(hidden, dim))
+        self.net = nn.Sequential(
+            nn.LayerNorm(dim), nn.Linear(dim, hidden), nn.GELU(), nn.Identity(), nn.Linear(hidden, dim)
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x)
@@ -188,7 +193,7 @@ class _FeedForward(nn.Module):
 class _ConditionalBlock(nn.Module):
     """AdaLN-zero: shift, scale and gate of both sub-layers come from the action condition."""
 
-    def __init__(self, dim: int, heads: int, dim_head: int, mlp_dim: int):
+    def __init__(self, dim: int, heads: int, dim_head: int, mlp_dim: int) -> None:
         super().__init__()
         self.attn = _Attention(dim, heads, dim_head)
         self.mlp = _FeedForward(dim, mlp_dim)
@@ -207,10 +212,12 @@ def _linear_or_identity(a: int, b: int) -> nn.Module:
 
 
 class _Transformer(nn.Module):
-    def __init__(self, s: UpstreamShapes):
+    def __init__(self, s: UpstreamShapes) -> None:
         super().__init__()
         self.norm = nn.LayerNorm(s.hidden_dim)
-        self.layers = nn.ModuleList(_ConditionalBlock(s.hidden_dim, s.heads, s.dim_head, s.mlp_dim) for _ in range(s.depth))
+        self.layers = nn.ModuleList(
+            _ConditionalBlock(s.hidden_dim, s.heads, s.dim_head, s.mlp_dim) for _ in range(s.depth)
+        )
         self.input_proj = _linear_or_identity(s.input_dim, s.hidden_dim)
         self.cond_proj = _linear_or_identity(s.input_dim, s.hidden_dim)
         self.output_proj = _linear_or_identity(s.hidden_dim, s.output_dim)
@@ -225,7 +232,7 @@ class _Transformer(nn.Module):
 class Predictor(nn.Module):
     """Embeddings (B, T, input_dim) + action embeddings (B, T, input_dim) -> (B, T, output_dim), causal over T."""
 
-    def __init__(self, s: UpstreamShapes):
+    def __init__(self, s: UpstreamShapes) -> None:
         super().__init__()
         self.pos_embedding = nn.Parameter(torch.zeros(1, s.frames, s.input_dim))
         self.transformer = _Transformer(s)
@@ -237,7 +244,7 @@ class Predictor(nn.Module):
 class Embedder(nn.Module):
     """Action blocks (B, T, A) -> (B, T, emb): kernel-1 Conv1d over time, then an MLP."""
 
-    def __init__(self, s: UpstreamShapes):
+    def __init__(self, s: UpstreamShapes) -> None:
         super().__init__()
         self.patch_embed = nn.Conv1d(s.action_input, s.action_smoothed, kernel_size=1)
         hidden = s.action_mlp_scale * s.action_emb
@@ -250,11 +257,16 @@ class Embedder(nn.Module):
 class MLP(nn.Module):
     """Linear, norm, GELU, Linear over (N, D) rows."""
 
-    def __init__(self, m: MLPShape):
+    def __init__(self, m: MLPShape) -> None:
         super().__init__()
-        norm = {"batch": lambda: nn.BatchNorm1d(m.hidden_dim, eps=m.norm_eps),
-                "layer": lambda: nn.LayerNorm(m.hidden_dim, eps=m.norm_eps), "none": nn.Identity}[m.norm]()
-        self.net = nn.Sequential(nn.Linear(m.input_dim, m.hidden_dim), norm, nn.GELU(), nn.Linear(m.hidden_dim, m.output_dim))
+        norm = {
+            "batch": lambda: nn.BatchNorm1d(m.hidden_dim, eps=m.norm_eps),
+            "layer": lambda: nn.LayerNorm(m.hidden_dim, eps=m.norm_eps),
+            "none": nn.Identity,
+        }[m.norm]()
+        self.net = nn.Sequential(
+            nn.Linear(m.input_dim, m.hidden_dim), norm, nn.GELU(), nn.Linear(m.hidden_dim, m.output_dim)
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x)
@@ -267,7 +279,9 @@ def imagenet_images(frames: np.ndarray, size: int, device: torch.device | str = 
     then bilinear interpolation with antialias; frames already at ``size`` are not resampled.
     """
     if frames.shape[-3] != frames.shape[-2]:
-        raise ValueError(f"lewm.encode: stable-worldmodel LeWM takes square frames, got {frames.shape[-3]}x{frames.shape[-2]}")
+        raise ValueError(
+            f"lewm.encode: stable-worldmodel LeWM takes square frames, got {frames.shape[-3]}x{frames.shape[-2]}"
+        )
     x = torch.from_numpy(np.ascontiguousarray(frames.reshape(-1, *frames.shape[-3:]))).to(device)
     x = x.permute(0, 3, 1, 2).float().div_(255.0)
     mean = torch.tensor(IMAGENET_MEAN, device=x.device).view(1, 3, 1, 1)
@@ -281,7 +295,7 @@ def imagenet_images(frames: np.ndarray, size: int, device: torch.device | str = 
 class StableWorldModelLeWM(nn.Module):
     """The modules of upstream ``LeWM`` under its attribute names, so its ``state_dict`` keys match."""
 
-    def __init__(self, s: UpstreamShapes):
+    def __init__(self, s: UpstreamShapes) -> None:
         super().__init__()
         self.cfg = s
         self.encoder = ViTEncoder(s)
@@ -296,8 +310,11 @@ class UpstreamLeWM(NormalisedActions, nn.Module):
 
     name = "lewm"
     NORMS = ("action_mean", "action_std")
+    action_mean: torch.Tensor  # buffers (register_buffer), declared for the type checker
+    action_std: torch.Tensor
+    provenance: dict  # set by the loader: where the weights came from
 
-    def __init__(self, shapes: UpstreamShapes, norms: dict[str, np.ndarray] | None = None):
+    def __init__(self, shapes: UpstreamShapes, norms: dict[str, np.ndarray] | None = None) -> None:
         super().__init__()
         self.cfg = shapes
         self.nets = StableWorldModelLeWM(shapes)
@@ -313,7 +330,7 @@ class UpstreamLeWM(NormalisedActions, nn.Module):
 
     @torch.no_grad()
     def encode(self, frames: np.ndarray, proprio: np.ndarray | None = None) -> torch.Tensor:
-        """Frames (B, T, h, w, 3) uint8 -> embeddings (B, T, D); ``proprio`` is accepted and unused (LeWM sees pixels)."""
+        """Frames (B, T, h, w, 3) uint8 -> embeddings (B, T, D); ``proprio`` is accepted, unused (LeWM sees pixels)."""
         frames = check_frames(self.name, frames)
         b, t = frames.shape[:2]
         images = imagenet_images(frames, self.cfg.image_size, self.action_mean.device)
@@ -325,7 +342,7 @@ class UpstreamLeWM(NormalisedActions, nn.Module):
         return slide(self._next, context, past_actions, actions)
 
     def predict(self, embeddings: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """Upstream ``LeWM.predict`` on action blocks: (B, T, D), (B, T, A) -> (B, T, D), entry t predicting frame t+1."""
+        """Upstream ``LeWM.predict`` on action blocks: (B, T, D), (B, T, A) -> (B, T, D); entry t predicts frame t+1."""
         out = self.nets.predictor(embeddings, self.nets.action_encoder(actions))
         return self.nets.pred_proj(out.flatten(0, 1)).view(*out.shape[:2], -1)
 

@@ -37,19 +37,50 @@ NORMS_FILE = "wmrobust-norms.json"
 LEWM = ("stable_worldmodel.wm.lewm.LeWM", "stable_worldmodel.wm.lewm.lewm.LeWM", "stable_worldmodel.wm.LeWM")
 VIT = ("stable_pretraining.backbone.utils.vit_hf", "stable_pretraining.backbone.vit_hf")
 PREDICTOR, EMBEDDER, MLP = (f"stable_worldmodel.wm.lewm.module.{n}" for n in ("Predictor", "Embedder", "MLP"))
-NORM_FNS = {"torch.nn.BatchNorm1d": "batch", "torch.nn.modules.batchnorm.BatchNorm1d": "batch",
-            "torch.nn.LayerNorm": "layer", "torch.nn.modules.normalization.LayerNorm": "layer"}
+NORM_FNS = {
+    "torch.nn.BatchNorm1d": "batch",
+    "torch.nn.modules.batchnorm.BatchNorm1d": "batch",
+    "torch.nn.LayerNorm": "layer",
+    "torch.nn.modules.normalization.LayerNorm": "layer",
+}
 GELU = ("torch.nn.GELU", "torch.nn.modules.activation.GELU")
-VIT_SIZES = {"tiny": (192, 12, 3), "small": (384, 12, 6), "base": (768, 12, 12), "large": (1024, 24, 16),
-             "huge": (1280, 32, 16)}  # stable-pretraining's vit_hf: hidden size, layers, heads
-UNUSED = {"dropout", "emb_dropout", "pretrained", "hidden_dropout_prob", "attention_probs_dropout_prob",
-          "initializer_range", "encoder_stride", "pooler_output_size", "pooler_act", "momentum"}  # no effect at inference
+VIT_SIZES = {
+    "tiny": (192, 12, 3),
+    "small": (384, 12, 6),
+    "base": (768, 12, 12),
+    "large": (1024, 24, 16),
+    "huge": (1280, 32, 16),
+}  # stable-pretraining's vit_hf: hidden size, layers, heads
+UNUSED = {
+    "dropout",
+    "emb_dropout",
+    "pretrained",
+    "hidden_dropout_prob",
+    "attention_probs_dropout_prob",
+    "initializer_range",
+    "encoder_stride",
+    "pooler_output_size",
+    "pooler_act",
+    "momentum",
+}  # no effect at inference
 _MISSING = object()
 V4_KEYS = [  # transformers 4.x ViTModel names -> 5.x
-    (re.compile(r"^encoder\.encoder\.layer\.(\d+)\.attention\.attention\.(q)uery\."), r"encoder.layers.\1.attention.\2_proj."),
-    (re.compile(r"^encoder\.encoder\.layer\.(\d+)\.attention\.attention\.(k)ey\."), r"encoder.layers.\1.attention.\2_proj."),
-    (re.compile(r"^encoder\.encoder\.layer\.(\d+)\.attention\.attention\.(v)alue\."), r"encoder.layers.\1.attention.\2_proj."),
-    (re.compile(r"^encoder\.encoder\.layer\.(\d+)\.attention\.output\.dense\."), r"encoder.layers.\1.attention.o_proj."),
+    (
+        re.compile(r"^encoder\.encoder\.layer\.(\d+)\.attention\.attention\.(q)uery\."),
+        r"encoder.layers.\1.attention.\2_proj.",
+    ),
+    (
+        re.compile(r"^encoder\.encoder\.layer\.(\d+)\.attention\.attention\.(k)ey\."),
+        r"encoder.layers.\1.attention.\2_proj.",
+    ),
+    (
+        re.compile(r"^encoder\.encoder\.layer\.(\d+)\.attention\.attention\.(v)alue\."),
+        r"encoder.layers.\1.attention.\2_proj.",
+    ),
+    (
+        re.compile(r"^encoder\.encoder\.layer\.(\d+)\.attention\.output\.dense\."),
+        r"encoder.layers.\1.attention.o_proj.",
+    ),
     (re.compile(r"^encoder\.encoder\.layer\.(\d+)\.intermediate\.dense\."), r"encoder.layers.\1.mlp.fc1."),
     (re.compile(r"^encoder\.encoder\.layer\.(\d+)\.output\.dense\."), r"encoder.layers.\1.mlp.fc2."),
     (re.compile(r"^encoder\.encoder\.layer\.(\d+)\.(layernorm_before|layernorm_after)\."), r"encoder.layers.\1.\2."),
@@ -59,7 +90,7 @@ V4_KEYS = [  # transformers 4.x ViTModel names -> 5.x
 class _Node:
     """One hydra node of ``config.json``: typed reads, with every problem and unread key collected."""
 
-    def __init__(self, raw: Any, where: str, problems: list[str], ignored: list[str]):
+    def __init__(self, raw: Any, where: str, problems: list[str], ignored: list[str]) -> None:
         self.where, self.problems, self.ignored = where, problems, ignored
         self.raw = raw if isinstance(raw, dict) else {}
         self.read: set[str] = {"_target_"}
@@ -80,9 +111,15 @@ class _Node:
                 self.problems.append(f"{self.where}.{key}: missing (upstream requires it)")
             return default
         value = self.raw[key]
-        ok = isinstance(value, bool) if kind is bool else (
-            isinstance(value, (int, float)) and not isinstance(value, bool) if kind is float else
-            isinstance(value, kind) and not isinstance(value, bool))
+        ok = (
+            isinstance(value, bool)
+            if kind is bool
+            else (
+                isinstance(value, (int, float)) and not isinstance(value, bool)
+                if kind is float
+                else isinstance(value, kind) and not isinstance(value, bool)
+            )
+        )
         if not ok:
             self.problems.append(f"{self.where}.{key}: expected {kind.__name__}, found {value!r}")
             return None if default is _MISSING else default
@@ -98,11 +135,14 @@ class _Node:
             elif key.startswith("_"):
                 self.problems.append(f"{self.where}.{key}: hydra option not supported here (only _target_)")
             else:
-                self.problems.append(f"{self.where}.{key}: not a field this plugin knows for {self.raw.get('_target_')}")
+                self.problems.append(
+                    f"{self.where}.{key}: not a field this plugin knows for {self.raw.get('_target_')}"
+                )
 
 
-def _partial(raw: Any, where: str, allowed: dict | tuple, problems: list[str], ignored: list[str],
-             extra: tuple[str, ...] = ()) -> tuple[str | None, dict]:
+def _partial(
+    raw: Any, where: str, allowed: dict | tuple, problems: list[str], ignored: list[str], extra: tuple[str, ...] = ()
+) -> tuple[str | None, dict]:
     """A ``_partial_: true`` node naming one of ``allowed``; its target and its extra fields."""
     node = _Node(raw, where, problems, ignored)
     if not node.target(tuple(allowed)):
@@ -137,7 +177,7 @@ def _mlp(raw: Any, where: str, problems: list[str], ignored: list[str]) -> MLPSh
 
 
 def parse_config(raw: Any, path: Path) -> tuple[UpstreamShapes, list[str]]:
-    """The shapes of the LeWM described by ``raw`` (``config.json``) and what is ignored; one error listing every problem."""
+    """The LeWM shapes ``raw`` (``config.json``) describes, and what is ignored; one error lists every problem."""
     problems: list[str] = []
     ignored: list[str] = []
     top = _Node(raw, "config", problems, ignored)
@@ -153,11 +193,16 @@ def parse_config(raw: Any, path: Path) -> tuple[UpstreamShapes, list[str]]:
     vit_dim = enc.get("hidden_size", int, dims[0])
     vit_heads = enc.get("num_attention_heads", int, dims[2])
     vit = {
-        "image_size": enc.get("image_size", int, 224), "patch_size": enc.get("patch_size", int, 16), "vit_dim": vit_dim,
-        "vit_depth": enc.get("num_hidden_layers", int, dims[1]), "vit_heads": vit_heads,
+        "image_size": enc.get("image_size", int, 224),
+        "patch_size": enc.get("patch_size", int, 16),
+        "vit_dim": vit_dim,
+        "vit_depth": enc.get("num_hidden_layers", int, dims[1]),
+        "vit_heads": vit_heads,
         "vit_mlp": enc.get("intermediate_size", int, dims[0] * 4),  # vit_hf sets 4 x the size's width before kwargs
-        "vit_eps": enc.get("layer_norm_eps", float, 1e-12), "qkv_bias": enc.get("qkv_bias", bool, True),
-        "mask_token": enc.get("use_mask_token", bool, True)}
+        "vit_eps": enc.get("layer_norm_eps", float, 1e-12),
+        "qkv_bias": enc.get("qkv_bias", bool, True),
+        "mask_token": enc.get("use_mask_token", bool, True),
+    }
     if enc.get("hidden_act", str, "gelu") not in ("gelu", None):
         problems.append(f"encoder.hidden_act {enc.raw['hidden_act']!r}: only 'gelu' (the ViT default) is implemented")
     if enc.get("num_channels", int, 3) not in (3, None):
@@ -166,23 +211,39 @@ def parse_config(raw: Any, path: Path) -> tuple[UpstreamShapes, list[str]]:
     pred = _Node(top.raw.get("predictor"), "predictor", problems, ignored)
     pred.target((PREDICTOR,))
     input_dim = pred.get("input_dim", int)
-    p = {"frames": pred.get("num_frames", int), "depth": pred.get("depth", int), "heads": pred.get("heads", int),
-         "dim_head": pred.get("dim_head", int, 64), "mlp_dim": pred.get("mlp_dim", int), "input_dim": input_dim,
-         "hidden_dim": pred.get("hidden_dim", int), "output_dim": pred.get("output_dim", int, None) or input_dim}
+    p = {
+        "frames": pred.get("num_frames", int),
+        "depth": pred.get("depth", int),
+        "heads": pred.get("heads", int),
+        "dim_head": pred.get("dim_head", int, 64),
+        "mlp_dim": pred.get("mlp_dim", int),
+        "input_dim": input_dim,
+        "hidden_dim": pred.get("hidden_dim", int),
+        "output_dim": pred.get("output_dim", int, None) or input_dim,
+    }
     pred.finish(UNUSED)
     act = _Node(top.raw.get("action_encoder"), "action_encoder", problems, ignored)
     act.target((EMBEDDER,))
-    a = {"action_input": act.get("input_dim", int, 10), "action_smoothed": act.get("smoothed_dim", int, 10),
-         "action_emb": act.get("emb_dim", int, 10), "action_mlp_scale": act.get("mlp_scale", int, 4)}
+    a = {
+        "action_input": act.get("input_dim", int, 10),
+        "action_smoothed": act.get("smoothed_dim", int, 10),
+        "action_emb": act.get("emb_dim", int, 10),
+        "action_mlp_scale": act.get("mlp_scale", int, 4),
+    }
     act.finish(UNUSED)
     projector = _mlp(top.raw.get("projector"), "projector", problems, ignored)
     pred_proj = _mlp(top.raw.get("pred_proj"), "pred_proj", problems, ignored)
     top.read.update({"encoder", "predictor", "action_encoder", "projector", "pred_proj"})
     for key in sorted(set(top.raw) - top.read):  # LeWM(**kwargs) swallows them
-        (problems.append(f"config.{key}: hydra option not supported here (only _target_)") if key.startswith("_")
-         else ignored.append(f"config.{key}"))
+        (
+            problems.append(f"config.{key}: hydra option not supported here (only _target_)")
+            if key.startswith("_")
+            else ignored.append(f"config.{key}")
+        )
     if problems:
-        raise CheckpointError(f"{path}: does not describe a stable-worldmodel LeWM this plugin can run: " + "; ".join(problems))
+        raise CheckpointError(
+            f"{path}: does not describe a stable-worldmodel LeWM this plugin can run: " + "; ".join(problems)
+        )
     s = UpstreamShapes(**vit, **p, **a, projector=projector, pred_proj=pred_proj)
     _check_chain(s, path)
     return s, ignored
@@ -192,20 +253,44 @@ def _check_chain(s: UpstreamShapes, path: Path) -> None:
     """The sizes that upstream would only trip over at run time, checked at load."""
     emb = s.embed_dim
     predicted = s.pred_proj.output_dim if s.pred_proj else s.output_dim
-    bad = [msg for ok, msg in [
-        (s.vit_dim % s.vit_heads == 0, f"encoder.hidden_size {s.vit_dim} is not divisible by num_attention_heads {s.vit_heads}"),
-        (s.image_size >= s.patch_size, f"encoder.image_size {s.image_size} is smaller than patch_size {s.patch_size}"),
-        (not s.projector or s.projector.input_dim == s.vit_dim,
-         f"projector.input_dim {s.projector and s.projector.input_dim} != encoder.hidden_size {s.vit_dim}"),
-        (s.input_dim == emb, f"predictor.input_dim {s.input_dim} != the embedding size {emb}"),
-        (s.action_emb == s.input_dim, f"action_encoder.emb_dim {s.action_emb} != predictor.input_dim {s.input_dim}"),
-        (not s.pred_proj or s.pred_proj.input_dim == s.output_dim,
-         f"pred_proj.input_dim {s.pred_proj and s.pred_proj.input_dim} != predictor.output_dim {s.output_dim}"),
-        (predicted == emb, f"predictions have {predicted} dims but embeddings {emb} (rollouts feed one into the other)"),
-        (s.action_input % ENV_ACTION_DIM == 0,
-         (f"action_encoder.input_dim {s.action_input} is not frameskip x {ENV_ACTION_DIM} (the envs' action: "
-          "dx, dy, dz, dyaw, gripper)")),
-    ] if not ok]
+    bad = [
+        msg
+        for ok, msg in [
+            (
+                s.vit_dim % s.vit_heads == 0,
+                f"encoder.hidden_size {s.vit_dim} is not divisible by num_attention_heads {s.vit_heads}",
+            ),
+            (
+                s.image_size >= s.patch_size,
+                f"encoder.image_size {s.image_size} is smaller than patch_size {s.patch_size}",
+            ),
+            (
+                not s.projector or s.projector.input_dim == s.vit_dim,
+                f"projector.input_dim {s.projector and s.projector.input_dim} != encoder.hidden_size {s.vit_dim}",
+            ),
+            (s.input_dim == emb, f"predictor.input_dim {s.input_dim} != the embedding size {emb}"),
+            (
+                s.action_emb == s.input_dim,
+                f"action_encoder.emb_dim {s.action_emb} != predictor.input_dim {s.input_dim}",
+            ),
+            (
+                not s.pred_proj or s.pred_proj.input_dim == s.output_dim,
+                f"pred_proj.input_dim {s.pred_proj and s.pred_proj.input_dim} != predictor.output_dim {s.output_dim}",
+            ),
+            (
+                predicted == emb,
+                f"predictions have {predicted} dims but embeddings {emb} (rollouts feed one into the other)",
+            ),
+            (
+                s.action_input % ENV_ACTION_DIM == 0,
+                (
+                    f"action_encoder.input_dim {s.action_input} is not frameskip x {ENV_ACTION_DIM} (the envs' action: "
+                    "dx, dy, dz, dyaw, gripper)"
+                ),
+            ),
+        ]
+        if not ok
+    ]
     if bad:
         raise CheckpointError(f"{path}: the shapes do not chain: " + "; ".join(bad))
 
@@ -229,17 +314,23 @@ def _weights_file(path: Path) -> Path:
     if len(found) == 1:
         return found[0]
     if not found:
-        raise CheckpointError(f"{path}: a stable-worldmodel LeWM folder needs its weights file (weights.pt from "
-                              "save_pretrained, or weights_epoch_N.pt from the training callback); none is there")
-    raise CheckpointError(f"{path}: holds {len(found)} weights files {[p.name for p in found]}; as stable-worldmodel's "
-                          f"load_pretrained, name one: --wm-checkpoint {path / found[-1].name}")
+        raise CheckpointError(
+            f"{path}: a stable-worldmodel LeWM folder needs its weights file (weights.pt from "
+            "save_pretrained, or weights_epoch_N.pt from the training callback); none is there"
+        )
+    raise CheckpointError(
+        f"{path}: holds {len(found)} weights files {[p.name for p in found]}; as stable-worldmodel's "
+        f"load_pretrained, name one: --wm-checkpoint {path / found[-1].name}"
+    )
 
 
 def read_state_dict(path: Path) -> dict[str, torch.Tensor]:
-    """The tensors of a ``torch.save``d state dict; anything but torch's zip format with one pickle is refused unread."""
+    """The tensors of a ``torch.save``d state dict; all but torch's zip format with one pickle is refused unread."""
     if not zipfile.is_zipfile(path):
-        raise CheckpointError(f"{path}: refused: not torch's zip checkpoint format (a legacy torch file or a raw pickle "
-                              "would be unpickled outside the restricted reader); save_pretrained writes the zip format")
+        raise CheckpointError(
+            f"{path}: refused: not torch's zip checkpoint format (a legacy torch file or a raw pickle "
+            "would be unpickled outside the restricted reader); save_pretrained writes the zip format"
+        )
     with zipfile.ZipFile(path) as archive:
         names = archive.namelist()
     if any("/code/" in f"/{n}" or n.endswith("constants.pkl") for n in names):
@@ -251,12 +342,15 @@ def read_state_dict(path: Path) -> dict[str, torch.Tensor]:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:  # torch's message goes on to suggest weights_only=False: not here
         why = re.search(r"WeightsUnpickler error: (.*?)(?= Please use|\n|$)", str(err))
-        raise CheckpointError(f"{path}: refused: {why.group(1) if why else err} (a state dict holds tensors and plain "
-                              "containers only)") from None
-    except Exception as err:  # noqa: BLE001 - torch raises many types for a damaged or disallowed file
+        raise CheckpointError(
+            f"{path}: refused: {why.group(1) if why else err} (a state dict holds tensors and plain containers only)"
+        ) from None
+    except Exception as err:  # torch raises many types for a damaged or disallowed file
         raise CheckpointError(f"{path}: not a readable state dict ({type(err).__name__}: {err})") from None
     if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
-        raise CheckpointError(f"{path}: expected a state dict of tensors (model.state_dict()), found {type(state).__name__}")
+        raise CheckpointError(
+            f"{path}: expected a state dict of tensors (model.state_dict()), found {type(state).__name__}"
+        )
     return state
 
 
@@ -265,8 +359,9 @@ def rename_vit_keys(state: dict[str, torch.Tensor], path: Path) -> tuple[dict[st
     old = any(k.startswith("encoder.encoder.layer.") for k in state)
     new = any(k.startswith("encoder.layers.") for k in state)
     if old and new:
-        raise CheckpointError(f"{path}: mixes transformers 4.x (encoder.encoder.layer.N) and 5.x (encoder.layers.N) "
-                              "ViT key names")
+        raise CheckpointError(
+            f"{path}: mixes transformers 4.x (encoder.encoder.layer.N) and 5.x (encoder.layers.N) ViT key names"
+        )
     if not old:
         return state, "transformers 5.x (encoder.layers.N.attention.q_proj)"
     out = {}
@@ -288,7 +383,9 @@ def read_norms(folder: Path, block: int) -> dict[str, np.ndarray]:
         raise CheckpointError(f"{path}: not valid JSON ({err})") from None
     keys = ("action_mean", "action_std")
     if not isinstance(raw, dict) or set(raw) != set(keys):
-        raise CheckpointError(f"{path}: needs exactly {list(keys)}, found {sorted(raw) if isinstance(raw, dict) else raw!r}")
+        raise CheckpointError(
+            f"{path}: needs exactly {list(keys)}, found {sorted(raw) if isinstance(raw, dict) else raw!r}"
+        )
     out = {}
     for key in keys:
         try:
@@ -296,22 +393,28 @@ def read_norms(folder: Path, block: int) -> dict[str, np.ndarray]:
         except (TypeError, ValueError):
             raise CheckpointError(f"{path}: {key} must be a list of numbers, found {raw[key]!r}") from None
         if value.shape not in ((ENV_ACTION_DIM,), (block,)):
-            raise CheckpointError(f"{path}: {key} has shape {value.shape}; allowed ({ENV_ACTION_DIM},) per env action "
-                                  f"dimension (stable-worldmodel's scaler) or ({block},) per action-block entry")
+            raise CheckpointError(
+                f"{path}: {key} has shape {value.shape}; allowed ({ENV_ACTION_DIM},) per env action "
+                f"dimension (stable-worldmodel's scaler) or ({block},) per action-block entry"
+            )
         if not np.all(np.isfinite(value)) or (key == "action_std" and not np.all(value > 0)):
-            raise CheckpointError(f"{path}: {key} must be finite{' and positive' if key == 'action_std' else ''}: {value.tolist()}")
+            raise CheckpointError(
+                f"{path}: {key} must be finite{' and positive' if key == 'action_std' else ''}: {value.tolist()}"
+            )
         out[key] = np.tile(value, block // value.size).astype(np.float32)
     return out
 
 
 def load_stable_worldmodel(path: Path, device: str = "cpu") -> UpstreamLeWM:
-    """The LeWM of a stable-worldmodel folder (or of one ``.pt`` file in it); ``CheckpointError`` naming what does not fit."""
+    """The LeWM of a stable-worldmodel folder (or a ``.pt`` file in it); ``CheckpointError`` names what does not fit."""
     folder = path if path.is_dir() else path.parent
     config_path = folder / "config.json"
     try:
         raw = json.loads(config_path.read_text(encoding="utf-8"))
     except OSError:
-        raise CheckpointError(f"{folder}: a stable-worldmodel LeWM folder needs config.json, which is missing") from None
+        raise CheckpointError(
+            f"{folder}: a stable-worldmodel LeWM folder needs config.json, which is missing"
+        ) from None
     except (ValueError, UnicodeDecodeError) as err:
         raise CheckpointError(f"{config_path}: not valid JSON ({err})") from None
     weights = _weights_file(path)
@@ -325,11 +428,13 @@ def load_stable_worldmodel(path: Path, device: str = "cpu") -> UpstreamLeWM:
     parts = [file_digest(config_path), file_digest(weights)] + ([file_digest(folder / NORMS_FILE)] if norms else [])
     model.digest = hashlib.sha256("\n".join(parts).encode()).hexdigest()
     model.provenance = {
-        "source": str(weights), "format": f"stable-worldmodel LeWM folder (config.json + {weights.name})",
-        "key_names": generation, "frameskip": model.frameskip, "history": model.history,
+        "source": str(weights),
+        "format": f"stable-worldmodel LeWM folder (config.json + {weights.name})",
+        "key_names": generation,
+        "frameskip": model.frameskip,
+        "history": model.history,
         "preprocessing": f"[0, 1], ImageNet mean/std, bilinear antialiased resize to {shapes.image_size} px",
         "normalisation": NORMS_FILE if norms else f"identity (no {NORMS_FILE})",
         "ignored": ignored + (["encoder.embeddings.mask_token (masking is for training)"] if shapes.mask_token else []),
     }
     return model.eval()
-

@@ -61,11 +61,21 @@ def describe() -> str:
     lines = []
     for name, kind in _TYPES.items():
         for p in kind.specs:
-            lines.append(f"{name:<22}{kind.family:<10}{p.name:<10}default {p.default:<6} {p.describe_range():<28} {p.doc}")
+            lines.append(
+                f"{name:<22}{kind.family:<10}{p.name:<10}default {p.default:<6} {p.describe_range():<28} {p.doc}"
+            )
     return "\n".join(lines)
 
 
 __all__ = [
-    "CONDITIONS", "VISUAL", "TEMPORAL", "Condition", "Param", "TemporalCondition", "VisualCondition",
-    "make", "specs", "describe",
+    "CONDITIONS",
+    "TEMPORAL",
+    "VISUAL",
+    "Condition",
+    "Param",
+    "TemporalCondition",
+    "VisualCondition",
+    "describe",
+    "make",
+    "specs",
 ]

@@ -21,17 +21,17 @@ def check_frame(frame: object, shape: tuple[int, ...] | None = None) -> np.ndarr
 def check_frame_shape(frame_shape: object) -> tuple[int, int, int]:
     """Validate an episode's frame shape ``(H, W, 3)`` and return it as a tuple."""
     try:
-        shape = tuple(int(s) for s in frame_shape)  # type: ignore[union-attr]
+        shape = tuple(int(s) for s in frame_shape)  # type: ignore[attr-defined]  # not iterable: the TypeError below
     except TypeError:
         raise ValueError(f"frame_shape must be (H, W, 3), got {frame_shape!r}") from None
     if len(shape) != 3 or shape[2] != 3 or shape[0] < 1 or shape[1] < 1:
         raise ValueError(f"frame_shape must be (H, W, 3) with H, W >= 1, got {frame_shape!r}")
-    return shape  # type: ignore[return-value]
+    return shape[0], shape[1], shape[2]
 
 
 def scale_length(length: float, width: int) -> int:
     """A spatial length defined at 224 px, scaled to ``width`` and rounded (at least 1)."""
-    return max(1, int(round(length * width / 224)))
+    return max(1, round(length * width / 224))
 
 
 def scale_odd(kernel: int, width: int) -> int:

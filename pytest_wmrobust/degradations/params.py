@@ -32,7 +32,7 @@ class Param:
     def validate(self, condition: str, value: Any) -> float | int:
         """Return ``value`` as this parameter's type, or raise ``ValueError`` naming it."""
         where = f"{condition}: parameter {self.name!r}={value!r}"
-        if isinstance(value, bool) or not isinstance(value, (int, float)) and not _is_numpy_number(value):
+        if isinstance(value, bool) or (not isinstance(value, (int, float)) and not _is_numpy_number(value)):
             raise ValueError(f"{where} is not a number; valid: {self.describe_range()}")
         if not math.isfinite(float(value)):
             raise ValueError(f"{where} is not finite; valid: {self.describe_range()}")

@@ -9,7 +9,7 @@ planning call consumes. ``kind`` names the corruption for exposure reports.
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -24,9 +24,14 @@ class TemporalEpisode:
 
     kind: ClassVar[str] = ""
 
-    def __init__(self, condition: Condition, seed: int):
-        self.condition = condition
+    def __init__(self, condition: Condition | None, seed: int) -> None:
+        self.condition = condition  # also a visual condition, or None, for the identity episode
         self._seed = seed
+
+    @property
+    def params(self) -> dict[str, Any]:
+        """The condition's parameters (none for the identity episode)."""
+        return self.condition.params if self.condition is not None else {}
 
     def delivered(self, t: int) -> int:
         """Index of the record the sensor delivers at env step ``t``."""
@@ -51,7 +56,7 @@ class TemporalCondition(Condition):
 class FrameLossEpisode(TemporalEpisode):
     kind = "dropped"
 
-    def __init__(self, condition: Condition, seed: int):
+    def __init__(self, condition: Condition, seed: int) -> None:
         super().__init__(condition, seed)
         self._last_delivered = np.zeros(0, np.int64)
 
@@ -66,7 +71,7 @@ class FrameLossEpisode(TemporalEpisode):
 
     def _extend(self) -> None:
         block = len(self._last_delivered) // _BLOCK
-        lost = np.random.default_rng([self._seed, block]).random(_BLOCK) < self.condition.params["p"]
+        lost = np.random.default_rng([self._seed, block]).random(_BLOCK) < self.params["p"]
         start = len(self._last_delivered)
         steps = np.arange(start, start + _BLOCK)
         if start == 0:
@@ -89,7 +94,7 @@ class _SubstitutionEpisode(TemporalEpisode):
 
     def substitute(self, entries: tuple[int, ...], call: int) -> tuple[int, ...]:
         position = self._position(len(entries))
-        p = self.condition.params["p"]
+        p = self.params["p"]
         if p == 0.0 or (p < 1.0 and np.random.default_rng([self._seed, call]).random() >= p):
             return entries
         out = list(entries)
@@ -102,7 +107,7 @@ class _SubstitutionEpisode(TemporalEpisode):
 
 class SubstitutionPriorEpisode(_SubstitutionEpisode):
     def _position(self, history: int) -> int:
-        position = self.condition.params["position"]
+        position = self.params["position"]
         if not 1 <= position <= history - 2:
             raise ValueError(
                 f"substitution_prior: parameter 'position'={position} needs 1 <= position <= history - 2 "
@@ -122,7 +127,9 @@ class SubstitutionPrior(TemporalCondition):
     """[A, B, C] -> [A, A, C]: a prior history entry is replaced by the one before it."""
 
     specs = (
-        Param("position", 1, 1, 62, neutral=1, doc="window entry replaced, 0 = oldest; at most history - 2", integer=True),
+        Param(
+            "position", 1, 1, 62, neutral=1, doc="window entry replaced, 0 = oldest; at most history - 2", integer=True
+        ),
         Param("p", 1.0, 0.0, 1.0, neutral=0.0, doc="probability a planning call's window is substituted"),
     )
     episode_type = SubstitutionPriorEpisode
@@ -139,7 +146,7 @@ class DelayEpisode(TemporalEpisode):
     kind = "stale"
 
     def delivered(self, t: int) -> int:
-        return max(0, t - self.condition.params["steps"])
+        return max(0, t - self.params["steps"])
 
 
 class Delay(TemporalCondition):

@@ -23,7 +23,7 @@ FrameOp = Callable[[np.ndarray, int], np.ndarray]
 class VisualEpisode:
     """Per-episode state of a visual condition: ``apply(frame, t)`` degrades one frame."""
 
-    def __init__(self, condition: Condition, frame_shape: tuple[int, int, int], op: FrameOp | None):
+    def __init__(self, condition: Condition, frame_shape: tuple[int, int, int], op: FrameOp | None) -> None:
         self.condition = condition
         self.frame_shape = frame_shape
         self._op = op
@@ -91,7 +91,7 @@ def line_kernel(length: int, angle_deg: float) -> np.ndarray:
     motion-blur kernels are), so oblique lines keep their length and 0 degrees
     is exactly the centred row.
     """
-    kernel = np.zeros((length, length), np.float32)
+    kernel: np.ndarray = np.zeros((length, length), np.float32)
     kernel[(length - 1) // 2, :] = 1.0
     if angle_deg % 180.0 != 0.0:
         centre = ((length - 1) / 2, (length - 1) / 2)
@@ -104,7 +104,9 @@ class MotionBlur(VisualCondition):
     """Directional blur: the line kernel through cv2.filter2D, border reflect-101."""
 
     specs = (
-        Param("kernel", 11, 1, 63, neutral=1, doc="line length in px at 224 px; 1 is the identity", integer=True, odd=True),
+        Param(
+            "kernel", 11, 1, 63, neutral=1, doc="line length in px at 224 px; 1 is the identity", integer=True, odd=True
+        ),
         Param("angle", 0.0, 0.0, 180.0, neutral=0.0, doc="line direction in degrees, 0 = horizontal"),
     )
 
@@ -126,7 +128,7 @@ class MotionBlur(VisualCondition):
 class OcclusionEpisode(VisualEpisode):
     """Occlusion state of one episode: which segments carry a patch, and where."""
 
-    def __init__(self, condition: Condition, frame_shape: tuple[int, int, int], seed: int):
+    def __init__(self, condition: Condition, frame_shape: tuple[int, int, int], seed: int) -> None:
         super().__init__(condition, frame_shape, None if condition.params["p"] == 0.0 else self._occlude)
         height, width = frame_shape[:2]
         self.side = min(scale_length(condition.params["size"], width), height, width)
@@ -149,8 +151,8 @@ class OcclusionEpisode(VisualEpisode):
             height, width = self.frame_shape[:2]
             corner = (int(gen.integers(0, height - self.side + 1)), int(gen.integers(0, width - self.side + 1)))
             self._schedule[seg] = corner if on else None
-        corner = self._schedule[seg]
-        return None if corner is None else (*corner, self.side)
+        placed = self._schedule[seg]
+        return None if placed is None else (*placed, self.side)
 
     def _occlude(self, frame: np.ndarray, t: int) -> np.ndarray:
         out = frame.copy()

@@ -26,7 +26,7 @@ BLUR_KERNEL = 5  # Gaussian blur inside droplets, px at 224 px
 class WaterDropEpisode(VisualEpisode):
     """The droplets of one episode; ``mask`` and ``coverage`` describe where they are."""
 
-    def __init__(self, condition: Condition, frame_shape: tuple[int, int, int], seed: int):
+    def __init__(self, condition: Condition, frame_shape: tuple[int, int, int], seed: int) -> None:
         height, width = frame_shape[:2]
         count, coverage = condition.params["droplets"], condition.params["coverage"]
         self.mask = np.zeros((height, width), bool)

@@ -29,7 +29,7 @@ class CubeEnv(ManipEnv):
 
     name = "cube"
 
-    def __init__(self, render_settings: RenderSettings, seed: int = 0):
+    def __init__(self, render_settings: RenderSettings, seed: int = 0) -> None:
         env = _Cube(
             env_type="single",
             ob_type="pixels",

@@ -39,7 +39,7 @@ class ManipEnv(ABC):
     action_dim = ACTION_DIM
     proprio_dim = 6
 
-    def __init__(self, ogbench_env: Any, seed: int = 0):
+    def __init__(self, ogbench_env: Any, seed: int = 0) -> None:
         self._env = ogbench_env
         # Close the GL context before interpreter teardown (MuJoCo's own __del__ can fail then).
         self._finalizer = weakref.finalize(self, _close_renderer, ogbench_env)

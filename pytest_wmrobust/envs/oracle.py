@@ -13,7 +13,8 @@ generator and the global state is put back afterwards.
 from __future__ import annotations
 
 import contextlib
-from typing import TYPE_CHECKING, Any, Iterator, Literal
+from collections.abc import Iterator
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -39,7 +40,9 @@ def global_numpy_seed(seed: int) -> Iterator[None]:
 class OracleDriver:
     """One oracle motion toward the env's current target: call ``act()`` before each ``env.step``."""
 
-    def __init__(self, env: ManipEnv, oracle: Any, kind: OracleKind, noise_std: float, rng: np.random.Generator):
+    def __init__(
+        self, env: ManipEnv, oracle: Any, kind: OracleKind, noise_std: float, rng: np.random.Generator
+    ) -> None:
         self._env = env
         self._oracle = oracle
         self._kind = kind

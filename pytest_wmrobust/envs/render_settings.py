@@ -109,7 +109,7 @@ class RenderSettingsMixin:
         if not self._render_settings_applied:
             apply_render_settings(mjcf_model, self._render_settings)
             self._render_settings_applied = True
-        return super().modify_mjcf_model(mjcf_model)
+        return super().modify_mjcf_model(mjcf_model)  # type: ignore[misc]  # OGBench's env class, next in the MRO
 
     def get_pixel_observation(self) -> None:
         """Skip OGBench's per-step render; ManipEnv renders once the kinematics are refreshed."""

@@ -31,7 +31,7 @@ class SceneDrawerEnv(ManipEnv):
 
     name = "scene-drawer"
 
-    def __init__(self, render_settings: RenderSettings, seed: int = 0):
+    def __init__(self, render_settings: RenderSettings, seed: int = 0) -> None:
         env = _Scene(
             env_type="scene",
             ob_type="pixels",

@@ -40,9 +40,18 @@ ENV_ACTION_DIM, PROPRIO_DIM, CAMERA = 5, 6, 96
 STORED = 2  # candidates whose whole rollouts are kept (costs are kept for all 8)
 TINY_DINOV2 = {"img_size": 224, "patch_size": 14, "embed_dim": 64, "depth": 1, "num_heads": 1, "mlp_ratio": 1.0}
 TRAIN_OVERRIDES = [
-    "env=wmrobust_synthetic", "img_size=64", "frameskip=5", "num_hist=3",
-    "has_decoder=false", "model.train_decoder=false", "predictor.depth=2", "predictor.heads=2",
-    "predictor.mlp_dim=16", "+predictor.dim_head=8", "training.epochs=1", "training.batch_size=4",
+    "env=wmrobust_synthetic",
+    "img_size=64",
+    "frameskip=5",
+    "num_hist=3",
+    "has_decoder=false",
+    "model.train_decoder=false",
+    "predictor.depth=2",
+    "predictor.heads=2",
+    "predictor.mlp_dim=16",
+    "+predictor.dim_head=8",
+    "training.epochs=1",
+    "training.batch_size=4",
     "training.seed=0",
 ]
 ENV_YAML = """name: wmrobust_synthetic
@@ -66,8 +75,10 @@ def render(proprio, size: int = CAMERA):
     yy, xx = np.mgrid[0:size, 0:size] / size
     img = np.stack([0.3 + 0.4 * yy, 0.2 + 0.3 * xx, 0.5 - 0.3 * yy * xx], -1)
     x, y, z, c, s, grip = proprio
-    for (cx, cy), colour, half in (((0.5 + 0.35 * x, 0.5 + 0.35 * y), (0.9, 0.2 + 0.6 * grip, 0.1), 0.08 + 0.03 * z),
-                                   ((0.5 + 0.2 * c, 0.5 + 0.2 * s), (0.1, 0.3, 0.9), 0.06)):
+    for (cx, cy), colour, half in (
+        ((0.5 + 0.35 * x, 0.5 + 0.35 * y), (0.9, 0.2 + 0.6 * grip, 0.1), 0.08 + 0.03 * z),
+        ((0.5 + 0.2 * c, 0.5 + 0.2 * s), (0.1, 0.3, 0.9), 0.06),
+    ):
         inside = (np.abs(xx - cx) < half) & (np.abs(yy - cy) < half)
         img[inside] = colour
     return (np.clip(img, 0, 1) * 255).round().astype(np.uint8)
@@ -88,9 +99,17 @@ def trajectories(n: int, length: int, seed: int):
     return actions, proprio
 
 
-def synthetic_dataset(transform, data_path: str = "synthetic", num_hist: int = 3, num_pred: int = 1, frameskip: int = 5, n_traj: int = 6,
-                      length: int = 50, seed: int = 0):
-    """DINO-WM's dataset interface (``load_*_slice_train_val``) over synthetic trajectories, split and sliced by its code."""
+def synthetic_dataset(
+    transform,
+    data_path: str = "synthetic",
+    num_hist: int = 3,
+    num_pred: int = 1,
+    frameskip: int = 5,
+    n_traj: int = 6,
+    length: int = 50,
+    seed: int = 0,
+):
+    """DINO-WM's dataset interface (``load_*_slice_train_val``) on synthetic trajectories, split and sliced by it."""
     import numpy as np
     import torch
     from datasets.traj_dset import TrajDataset, get_train_val_sliced
@@ -137,20 +156,25 @@ def tiny_dinov2(dinov2: Path, weights: Path | None = None):
     from dinov2.hub.backbones import _make_dinov2_model
     from dinov2.layers import MemEffAttention, NestedTensorBlock
 
-    model = _make_dinov2_model(arch_name="DinoVisionTransformer", pretrained=False,
-                               block_fn=partial(NestedTensorBlock, attn_class=MemEffAttention), **TINY_DINOV2)
+    model = _make_dinov2_model(
+        arch_name="DinoVisionTransformer",
+        pretrained=False,
+        block_fn=partial(NestedTensorBlock, attn_class=MemEffAttention),
+        **TINY_DINOV2,
+    )
     if weights is not None:
         model.load_state_dict(torch.load(weights, map_location="cpu"), strict=True)
     return model
 
 
 def patch_upstream(dinov2: Path, weights: Path) -> None:
-    """``torch.hub.load('facebookresearch/dinov2', ...)`` gives the tiny DINOv2; on a CPU-only machine 'cuda' -> 'cpu'."""
+    """``torch.hub.load('facebookresearch/dinov2', ...)`` gives the tiny DINOv2; on a CPU-only machine, 'cpu'."""
     import torch
 
     real_load = torch.hub.load
-    torch.hub.load = lambda repo, model, *a, **k: (tiny_dinov2(dinov2, weights) if repo == "facebookresearch/dinov2"
-                                                   else real_load(repo, model, *a, **k))
+    torch.hub.load = lambda repo, model, *a, **k: (
+        tiny_dinov2(dinov2, weights) if repo == "facebookresearch/dinov2" else real_load(repo, model, *a, **k)
+    )
     if not torch.cuda.is_available():
         real_to = torch.Tensor.to
 
@@ -168,13 +192,17 @@ def train_upstream(dino_wm: Path, dinov2: Path, weights: Path, conf: Path, run_d
 
     patch_upstream(dinov2, weights)
     sys.path.insert(0, str(dino_wm))
-    sys.argv = [str(dino_wm / "train.py"), *TRAIN_OVERRIDES, f"hydra.searchpath=[file://{conf}]",
-                f"hydra.run.dir={run_dir}"]
+    sys.argv = [
+        str(dino_wm / "train.py"),
+        *TRAIN_OVERRIDES,
+        f"hydra.searchpath=[file://{conf}]",
+        f"hydra.run.dir={run_dir}",
+    ]
     runpy.run_path(str(dino_wm / "train.py"), run_name="__main__")
 
 
 def load_like_plan(dino_wm: Path, run: Path):
-    """The world model as DINO-WM's ``plan.py`` builds it: pickled modules from the checkpoint, the rest from hydra.yaml."""
+    """The world model as DINO-WM's ``plan.py`` builds it: pickled modules from the checkpoint, the rest hydra.yaml."""
     import hydra
     import torch
     from omegaconf import OmegaConf
@@ -183,9 +211,16 @@ def load_like_plan(dino_wm: Path, run: Path):
     payload = torch.load(run / "checkpoints" / "model_latest.pth", map_location="cpu", weights_only=False)
     parts = {k: payload[k] for k in ("predictor", "proprio_encoder", "action_encoder") if k in payload}
     model = hydra.utils.instantiate(
-        cfg.model, encoder=hydra.utils.instantiate(cfg.encoder), decoder=None, proprio_dim=cfg.proprio_emb_dim,
-        action_dim=cfg.action_emb_dim, concat_dim=cfg.concat_dim, num_action_repeat=cfg.num_action_repeat,
-        num_proprio_repeat=cfg.num_proprio_repeat, **parts)
+        cfg.model,
+        encoder=hydra.utils.instantiate(cfg.encoder),
+        decoder=None,
+        proprio_dim=cfg.proprio_emb_dim,
+        action_dim=cfg.action_emb_dim,
+        concat_dim=cfg.concat_dim,
+        num_action_repeat=cfg.num_action_repeat,
+        num_proprio_repeat=cfg.num_proprio_repeat,
+        **parts,
+    )
     model.to("cpu").eval()  # VWorldModel.eval returns None
     return model, cfg, payload
 
@@ -203,12 +238,19 @@ def references(dino_wm: Path, dinov2: Path, weights: Path, run: Path, out: Path)
     from preprocessor import Preprocessor
 
     wm, cfg, payload = load_like_plan(dino_wm, run)
-    datasets, _ = synthetic_dataset(default_transform(cfg.img_size), "synthetic", cfg.num_hist, cfg.num_pred,
-                                    cfg.frameskip)
+    datasets, _ = synthetic_dataset(
+        default_transform(cfg.img_size), "synthetic", cfg.num_hist, cfg.num_pred, cfg.frameskip
+    )
     dset = datasets["train"].dataset.dataset  # TrajSlicerDataset -> TrajSubset -> the dataset with the statistics
-    pre = Preprocessor(action_mean=dset.action_mean, action_std=dset.action_std, state_mean=dset.state_mean,
-                       state_std=dset.state_std, proprio_mean=dset.proprio_mean, proprio_std=dset.proprio_std,
-                       transform=dset.transform)
+    pre = Preprocessor(
+        action_mean=dset.action_mean,
+        action_std=dset.action_std,
+        state_mean=dset.state_mean,
+        state_std=dset.state_std,
+        proprio_mean=dset.proprio_mean,
+        proprio_std=dset.proprio_std,
+        transform=dset.transform,
+    )
     norms = {k: getattr(dset, k).tolist() for k in ("action_mean", "action_std", "proprio_mean", "proprio_std")}
     (run / "wmrobust-norms.json").write_text(json.dumps(norms, indent=1) + "\n")
 
@@ -218,7 +260,12 @@ def references(dino_wm: Path, dinov2: Path, weights: Path, run: Path, out: Path)
     gen = torch.Generator().manual_seed(7)
     actions = torch.randn(8, cfg.num_hist + 4, 25, generator=gen)  # normalised blocks: 2 past, then 5 planned
     actions[:, : cfg.num_hist - 1] = actions[0, : cfg.num_hist - 1]  # as in planning: one past, 8 candidate futures
-    out_arrays: dict[str, np.ndarray] = {"frames": frames, "proprio": proprio, "image": image, "actions": actions.numpy()}
+    out_arrays: dict[str, np.ndarray] = {
+        "frames": frames,
+        "proprio": proprio,
+        "image": image,
+        "actions": actions.numpy(),
+    }
     with torch.no_grad():
         x = (torch.from_numpy(image).permute(2, 0, 1)[None] / 255.0 - 0.5) / 0.5
         for px in (98, 56):
@@ -243,13 +290,19 @@ def references(dino_wm: Path, dinov2: Path, weights: Path, run: Path, out: Path)
                     objective = create_objective_fn(alpha=alpha, base=2, mode="last")
                     out_arrays[f"objective_alpha{alpha:g}"] = objective(z_obses, z_goal).numpy()
     np.savez_compressed(out / "reference.npz", **out_arrays)
-    return {"epoch": payload["epoch"], "checkpoint_keys": sorted(payload), "img_size": cfg.img_size,
-            "encoder_image_size": wm.encoder_image_size, "num_hist": cfg.num_hist, "frameskip": cfg.frameskip,
-            "norms": norms}
+    return {
+        "epoch": payload["epoch"],
+        "checkpoint_keys": sorted(payload),
+        "img_size": cfg.img_size,
+        "encoder_image_size": wm.encoder_image_size,
+        "num_hist": cfg.num_hist,
+        "frameskip": cfg.frameskip,
+        "norms": norms,
+    }
 
 
 def pos37(dinov2: Path, out: Path) -> None:
-    """Upstream ``interpolate_pos_encoding`` of a hub-size (37 x 37) position grid at 4, 7, 14 (DINO-WM's 196 px) and 16."""
+    """Upstream ``interpolate_pos_encoding`` of a hub-size (37 x 37) grid at 4, 7, 14 (DINO-WM's 196 px) and 16."""
     import numpy as np
     import torch
 
@@ -269,15 +322,18 @@ def pos37(dinov2: Path, out: Path) -> None:
 
 def commit(path: Path) -> str:
     """The checked-out commit of an upstream repository (``CalledProcessError`` if it is not a git checkout)."""
-    return subprocess.run(["git", "-C", str(path), "rev-parse", "HEAD"], check=True, capture_output=True,
-                          text=True).stdout.strip()
+    return subprocess.run(
+        ["git", "-C", str(path), "rev-parse", "HEAD"], check=True, capture_output=True, text=True
+    ).stdout.strip()
 
 
 def versions() -> dict:
     """Versions of what the upstream code ran on."""
     import importlib.metadata as md
 
-    return {p: md.version(p) for p in ("torch", "torchvision", "accelerate", "hydra-core", "omegaconf", "einops", "numpy")}
+    return {
+        p: md.version(p) for p in ("torch", "torchvision", "accelerate", "hydra-core", "omegaconf", "einops", "numpy")
+    }
 
 
 def main() -> None:
@@ -304,40 +360,65 @@ def main() -> None:
     torch.manual_seed(0)
     torch.save(tiny_dinov2(dinov2).state_dict(), out / "dinov2_tiny.pth")
     pos37(dinov2, out)
-    env = {**os.environ, "WANDB_MODE": "disabled", "WANDB_SILENT": "true", "HYDRA_FULL_ERROR": "1",
-           "PYTHONPATH": os.pathsep.join([str(Path(__file__).parent), str(dino_wm)])}
+    env = {
+        **os.environ,
+        "WANDB_MODE": "disabled",
+        "WANDB_SILENT": "true",
+        "HYDRA_FULL_ERROR": "1",
+        "PYTHONPATH": os.pathsep.join([str(Path(__file__).parent), str(dino_wm)]),
+    }
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         (work / "conf" / "env").mkdir(parents=True)
         (work / "conf" / "env" / "wmrobust_synthetic.yaml").write_text(ENV_YAML)
-        base = [sys.executable, __file__, "--dino-wm", str(dino_wm), "--dinov2", str(dinov2), "--out", str(out),
-                "--work", str(work)]
+        base = [
+            sys.executable,
+            __file__,
+            "--dino-wm",
+            str(dino_wm),
+            "--dinov2",
+            str(dinov2),
+            "--out",
+            str(out),
+            "--work",
+            str(work),
+        ]
         subprocess.run([*base, "--stage", "train"], check=True, env=env, cwd=work)
         (out / "run" / "checkpoints").mkdir(parents=True)
         shutil.copy(work / "run" / "hydra.yaml", out / "run" / "hydra.yaml")
         shutil.copy(work / "run" / "checkpoints" / "model_latest.pth", out / "run" / "checkpoints" / "model_latest.pth")
-        dropped = sorted(str(p.relative_to(work / "run")) for p in (work / "run").rglob("*") if p.is_file()
-                         and p.name not in ("hydra.yaml", "model_latest.pth"))
+        dropped = sorted(
+            str(p.relative_to(work / "run"))
+            for p in (work / "run").rglob("*")
+            if p.is_file() and p.name not in ("hydra.yaml", "model_latest.pth")
+        )
     done = subprocess.run([*base[:-2], "--stage", "references"], check=True, env=env, stdout=subprocess.PIPE, text=True)
     meta = json.loads(done.stdout.strip().splitlines()[-1])
-    meta.update(upstream={"dino_wm": {"url": "https://github.com/gaoyuezhou/dino_wm", "commit": commit(dino_wm)},
-                          "dinov2": {"url": "https://github.com/facebookresearch/dinov2", "commit": commit(dinov2)}},
-                versions=versions(), cuda=torch.cuda.is_available(), train_overrides=TRAIN_OVERRIDES,
-                tiny_dinov2=TINY_DINOV2, dropped_from_run_folder=dropped,
-                arrays={
-                    "frames": "uint8 (1, 4, 96, 96, 3): camera frames, 3 context then the goal",
-                    "proprio": "float32 (1, 4, 6): raw proprioception with each frame",
-                    "image": "uint8 (98, 98, 3): DINOv2 input; dinov2_tokens_N use its top-left N x N crop, "
-                             "scaled by (x / 255 - 0.5) / 0.5",
-                    "dinov2_tokens_N": "x_norm_patchtokens of forward_features at N px",
-                    "encoder_input_0": "frame 0 after Preprocessor.transform_obs and encoder_transform (1, 3, 56, 56)",
-                    "encode_visual, encode_proprio": "VWorldModel.encode_obs of the 4 frames",
-                    "actions": "normalised action blocks (8, 7, 25): 2 past blocks (the same for all), then 8 candidates' 5",
-                    "rollout_S": "VWorldModel.rollout from the 3 context frames with actions[:, :2 + S]: the S "
-                                 "predicted frames' visual + per-patch proprio embedding, first 2 candidates (2, S, patches, 74)",
-                    "objective_alphaA": "create_objective_fn(alpha=A, mode='last') of the 5-step rollout to frame 4",
-                    "pos37.npz": "interpolate_pos_encoding of a 37 x 37 grid (embed_dim 4) at sides 4, 7, 14, 16",
-                })
+    meta.update(
+        upstream={
+            "dino_wm": {"url": "https://github.com/gaoyuezhou/dino_wm", "commit": commit(dino_wm)},
+            "dinov2": {"url": "https://github.com/facebookresearch/dinov2", "commit": commit(dinov2)},
+        },
+        versions=versions(),
+        cuda=torch.cuda.is_available(),
+        train_overrides=TRAIN_OVERRIDES,
+        tiny_dinov2=TINY_DINOV2,
+        dropped_from_run_folder=dropped,
+        arrays={
+            "frames": "uint8 (1, 4, 96, 96, 3): camera frames, 3 context then the goal",
+            "proprio": "float32 (1, 4, 6): raw proprioception with each frame",
+            "image": "uint8 (98, 98, 3): DINOv2 input; dinov2_tokens_N use its top-left N x N crop, "
+            "scaled by (x / 255 - 0.5) / 0.5",
+            "dinov2_tokens_N": "x_norm_patchtokens of forward_features at N px",
+            "encoder_input_0": "frame 0 after Preprocessor.transform_obs and encoder_transform (1, 3, 56, 56)",
+            "encode_visual, encode_proprio": "VWorldModel.encode_obs of the 4 frames",
+            "actions": "normalised action blocks (8, 7, 25): 2 past blocks (the same for all), then 8 candidates' 5",
+            "rollout_S": "VWorldModel.rollout from the 3 context frames with actions[:, :2 + S]: the S "
+            "predicted frames' visual + per-patch proprio embedding, first 2 candidates (2, S, patches, 74)",
+            "objective_alphaA": "create_objective_fn(alpha=A, mode='last') of the 5-step rollout to frame 4",
+            "pos37.npz": "interpolate_pos_encoding of a 37 x 37 grid (embed_dim 4) at sides 4, 7, 14, 16",
+        },
+    )
     (out / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
     print(f"wrote {out}: {sorted(str(p.relative_to(out)) for p in out.rglob('*') if p.is_file())}")
 

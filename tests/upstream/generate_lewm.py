@@ -1,4 +1,4 @@
-"""Write small stable-worldmodel LeWM folders with stable-worldmodel's own code, and that code's outputs on fixed inputs.
+"""Write small stable-worldmodel LeWM folders with stable-worldmodel's own code, and its outputs on fixed inputs.
 
     python tests/upstream/generate_lewm.py --stable-worldmodel PATH --stable-pretraining PATH --out DIR
     python tests/upstream/generate_lewm.py --stable-worldmodel PATH --stable-pretraining PATH --verify DIR
@@ -47,19 +47,33 @@ if TYPE_CHECKING:  # imported at run time from the upstream venv only
     import torch
     from omegaconf import DictConfig
 
-FRAMES = {"embed224": (11, 3, 224), "embed256": (12, 2, 256), "embed160": (13, 2, 160),
-          "context": (21, 3, 224), "goal": (22, 1, 224)}  # name: (seed, count, size)
+FRAMES = {
+    "embed224": (11, 3, 224),
+    "embed256": (12, 2, 256),
+    "embed160": (13, 2, 160),
+    "context": (21, 3, 224),
+    "goal": (22, 1, 224),
+}  # name: (seed, count, size)
 BLOCK = 8  # frames are random colour blocks of BLOCK x BLOCK pixels: structure a ViT sees, exact in integers
 VARIANTS = {
     "weights": {"embed_dim": 8},
     "epoch": {"embed_dim": 8, "model.predictor.hidden_dim": 12},
 }
 TINY = {  # overrides of scripts/train/config/lewm.yaml: the shapes upstream trains, at CPU size
-    "img_size": 224, "patch_size": 14, "encoder_scale": "tiny", "wm.history_size": 3,
-    "model.encoder.hidden_size": "${embed_dim}", "model.encoder.num_hidden_layers": 2,
-    "model.encoder.num_attention_heads": 2, "model.encoder.intermediate_size": 32,
-    "model.predictor.depth": 2, "model.predictor.heads": 2, "model.predictor.dim_head": 8,
-    "model.predictor.mlp_dim": 32, "model.projector.hidden_dim": 32, "model.pred_proj.hidden_dim": 32,
+    "img_size": 224,
+    "patch_size": 14,
+    "encoder_scale": "tiny",
+    "wm.history_size": 3,
+    "model.encoder.hidden_size": "${embed_dim}",
+    "model.encoder.num_hidden_layers": 2,
+    "model.encoder.num_attention_heads": 2,
+    "model.encoder.intermediate_size": 32,
+    "model.predictor.depth": 2,
+    "model.predictor.heads": 2,
+    "model.predictor.dim_head": 8,
+    "model.predictor.mlp_dim": 32,
+    "model.projector.hidden_dim": 32,
+    "model.pred_proj.hidden_dim": 32,
     "model.action_encoder.input_dim": 25,  # the training script sets frameskip (5) x env action dim (5)
 }
 CANDIDATES, HORIZON, ACTION_DIM = 4, 5, 25
@@ -96,8 +110,12 @@ def stand_ins(spt_root: Path) -> None:
         def on_train_epoch_end(self, trainer: object, pl_module: object) -> None:
             return None
 
-    lightning = {"lightning": {}, "lightning.pytorch": {}, "lightning.pytorch.callbacks": {"Callback": Callback},
-                 "lightning.pytorch.loggers": {"WandbLogger": object}}
+    lightning = {
+        "lightning": {},
+        "lightning.pytorch": {},
+        "lightning.pytorch.callbacks": {"Callback": Callback},
+        "lightning.pytorch.loggers": {"WandbLogger": object},
+    }
     for name, attrs in lightning.items():
         sys.modules.setdefault(name, types.ModuleType(name)).__dict__.update(attrs)
     if importlib.util.find_spec("sklearn") is None:
@@ -109,8 +127,12 @@ def stand_ins(spt_root: Path) -> None:
 def git_commit(path: Path) -> tuple[str, list[str]]:
     """The checkout's commit and any modified source files in it (a dirty tree is recorded, not hidden)."""
     head = subprocess.run(["git", "-C", str(path), "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
-    status = subprocess.run(["git", "-C", str(path), "status", "--porcelain", "--", "*.py", "*.yaml"],
-                            capture_output=True, text=True, check=True)
+    status = subprocess.run(
+        ["git", "-C", str(path), "status", "--porcelain", "--", "*.py", "*.yaml"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return head.stdout.strip(), [line for line in status.stdout.splitlines() if line.strip()]
 
 
@@ -149,7 +171,9 @@ def references(model: torch.nn.Module, eval_wm: types.ModuleType, img_size: int,
     transform = eval_wm.img_transform(SimpleNamespace(eval=SimpleNamespace(img_size=img_size)))
 
     def pixels(name: str) -> torch.Tensor:
-        return torch.stack([transform(f).as_subclass(torch.Tensor) for f in frames(*FRAMES[name])])[None]  # (1, T, 3, s, s)
+        return torch.stack([transform(f).as_subclass(torch.Tensor) for f in frames(*FRAMES[name])])[
+            None
+        ]  # (1, T, 3, s, s)
 
     out: dict[str, np.ndarray] = {}
     with torch.no_grad():
@@ -161,10 +185,12 @@ def references(model: torch.nn.Module, eval_wm: types.ModuleType, img_size: int,
         context = model.encode({"pixels": pixels("context")})["emb"]
         teacher = torch.cat([history, candidates[:, 0, :1]], 1)
         out["predict"] = model.predict(context, model.action_encoder(teacher))[0].numpy()
-        info = {"pixels": pixels("context")[:, None].expand(1, CANDIDATES, -1, -1, -1, -1),
-                "goal": pixels("goal")[:, None].expand(1, CANDIDATES, -1, -1, -1, -1),
-                "action": torch.zeros(1, CANDIDATES, 1, ACTION_DIM),
-                "action_history": history[:, None].expand(1, CANDIDATES, -1, -1)}
+        info = {
+            "pixels": pixels("context")[:, None].expand(1, CANDIDATES, -1, -1, -1, -1),
+            "goal": pixels("goal")[:, None].expand(1, CANDIDATES, -1, -1, -1, -1),
+            "action": torch.zeros(1, CANDIDATES, 1, ACTION_DIM),
+            "action_history": history[:, None].expand(1, CANDIDATES, -1, -1),
+        }
         cost = ShootingCostEvaluator(model, GoalMSE()).get_cost(info, candidates)
         out["rollout"] = info["predicted_emb"][0, :, 3:].numpy()  # (S, 5, D) after the 3 context entries
         out["rollout_context"] = info["predicted_emb"][0, 0, :3].numpy()
@@ -188,16 +214,22 @@ def verify(root: Path, eval_wm: types.ModuleType) -> bool:
         out = references(model, eval_wm, meta["model_config"]["encoder"]["image_size"], meta["seed"])
         worst = {k: float(np.abs(out[k] - ref[k]).max()) for k in ref.files}
         ok &= max(worst.values()) <= 1e-5
-        print(f"{meta_path.stem}: max abs difference {max(worst.values()):.1e} "
-              f"({', '.join(f'{k} {v:.1e}' for k, v in worst.items() if k not in ('action_history', 'candidates'))})")
+        print(
+            f"{meta_path.stem}: max abs difference {max(worst.values()):.1e} "
+            f"({', '.join(f'{k} {v:.1e}' for k, v in worst.items() if k not in ('action_history', 'candidates'))})"
+        )
     return ok
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--stable-worldmodel", type=Path, required=True, help="a git checkout of stable-worldmodel")
-    parser.add_argument("--stable-pretraining", type=Path, required=True,
-                        help="a folder holding the stable_pretraining package (e.g. its unpacked wheel)")
+    parser.add_argument(
+        "--stable-pretraining",
+        type=Path,
+        required=True,
+        help="a folder holding the stable_pretraining package (e.g. its unpacked wheel)",
+    )
     target = parser.add_mutually_exclusive_group(required=True)
     target.add_argument("--out", type=Path, help="folder to write the LeWM folders and references into")
     target.add_argument("--verify", type=Path, help="folder of committed ones to check against upstream instead")
@@ -221,8 +253,15 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(0 if verify(args.verify, eval_wm) else 1)
     train = module_from_file("swm_train_lewm", swm / "scripts" / "train" / "lewm.py")
     name = args.name or f"tf{transformers.__version__.split('.')[0]}"
-    spt_version = next((line.split(":", 1)[1].strip() for meta in spt.glob("stable_pretraining-*.dist-info/METADATA")
-                        for line in meta.read_text().splitlines() if line.startswith("Version:")), "unknown")
+    spt_version = next(
+        (
+            line.split(":", 1)[1].strip()
+            for meta in spt.glob("stable_pretraining-*.dist-info/METADATA")
+            for line in meta.read_text().splitlines()
+            if line.startswith("Version:")
+        ),
+        "unknown",
+    )
     args.out.mkdir(parents=True, exist_ok=True)
     for variant, overrides in VARIANTS.items():
         cfg = model_config(swm, overrides)
@@ -247,15 +286,27 @@ def main(argv: list[str] | None = None) -> None:
         ref = references(model, eval_wm, cfg.img_size, args.seed)
         np.savez_compressed(args.out / f"{folder.name}.npz", **ref)
         meta = {
-            "generator": "tests/upstream/generate_lewm.py", "stable_worldmodel_commit": commit,
-            "stable_worldmodel_modified_files": dirty, "stable_pretraining_version": spt_version,
-            "transformers": transformers.__version__, "torch": torch.__version__,
-            "torchvision": torchvision.__version__, "seed": args.seed,
+            "generator": "tests/upstream/generate_lewm.py",
+            "stable_worldmodel_commit": commit,
+            "stable_worldmodel_modified_files": dirty,
+            "stable_pretraining_version": spt_version,
+            "transformers": transformers.__version__,
+            "torch": torch.__version__,
+            "torchvision": torchvision.__version__,
+            "seed": args.seed,
             "saved_by": "save_pretrained" if variant == "weights" else "scripts/train/lewm.py SaveCkptCallback",
-            "config_overrides": {**TINY, **overrides}, "model_config": OmegaConf.to_container(cfg.model, resolve=True),
-            "frames": {k: {"seed": s, "count": n, "size": z, "block": BLOCK,
-                           "sha256": hashlib.sha256(frames(s, n, z).tobytes()).hexdigest()}
-                       for k, (s, n, z) in FRAMES.items()},
+            "config_overrides": {**TINY, **overrides},
+            "model_config": OmegaConf.to_container(cfg.model, resolve=True),
+            "frames": {
+                k: {
+                    "seed": s,
+                    "count": n,
+                    "size": z,
+                    "block": BLOCK,
+                    "sha256": hashlib.sha256(frames(s, n, z).tobytes()).hexdigest(),
+                }
+                for k, (s, n, z) in FRAMES.items()
+            },
             "files": {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())},
             "keys": len(torch.load(next(folder.glob("*.pt")), weights_only=True)),
         }
