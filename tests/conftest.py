@@ -2,6 +2,7 @@
 
 import os
 import re
+from pathlib import Path
 
 import pytest
 from hypothesis import settings
@@ -46,3 +47,21 @@ def _run_follows_report(result: pytest.RunResult, report: dict) -> None:
 def run_follows_report():
     """``run_follows_report(result, report)``: assert a suite run's exit status and outcomes from its report."""
     return _run_follows_report
+
+
+@pytest.fixture(scope="session")
+def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A randomly initialised small DINO-WM checkpoint: the suites' plumbing tests run on it (real model, real
+    rendering; its robustness is not the point)."""
+    import torch
+
+    from pytest_wmrobust.models.dinowm.architecture import DinoWMConfig
+    from pytest_wmrobust.models.dinowm.checkpoint import save_checkpoint
+    from pytest_wmrobust.models.dinowm.model import DinoWM
+
+    torch.manual_seed(0)
+    return save_checkpoint(
+        DinoWM(DinoWMConfig(proprio_dim=6, encoder_depth=1, predictor_depth=1)),
+        tmp_path_factory.mktemp("ckpt") / "random.pt",
+        {"note": "random weights for plumbing tests"},
+    )

@@ -6,9 +6,6 @@ import pytest
 import torch
 
 from pytest_wmrobust.models import dinowm
-from pytest_wmrobust.models.dinowm.architecture import DinoWMConfig
-from pytest_wmrobust.models.dinowm.checkpoint import save_checkpoint
-from pytest_wmrobust.models.dinowm.model import DinoWM
 
 pytestmark = pytest.mark.slow  # each case starts pytest with the plugin, a model and the renderer
 
@@ -19,16 +16,6 @@ def missing_interface(env, checkpoint, device):
 def raises(env, checkpoint, device):
     raise RuntimeError("weights server unreachable")
 """
-
-
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    torch.manual_seed(0)
-    return save_checkpoint(
-        DinoWM(DinoWMConfig(proprio_dim=6, encoder_depth=1, predictor_depth=1)),
-        tmp_path_factory.mktemp("ckpt") / "random.pt",
-        {"note": "random weights for plumbing tests"},
-    )
 
 
 def start(pytester, *args, checkpoint=None):

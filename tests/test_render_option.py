@@ -7,7 +7,6 @@ from dataclasses import asdict
 from pathlib import Path
 
 import pytest
-import torch
 
 from pytest_wmrobust import envs, frame_digests, preflight, registry, stack, tasks
 from pytest_wmrobust.settings import RunSettings
@@ -123,20 +122,6 @@ def test_missing_or_foreign_sidecar_is_an_error_that_says_how_to_build_it(tmp_pa
     sidecar.write_text("{not json")
     with pytest.raises(preflight.PreflightError, match=r"cube.ogbench-frames.json: not a frame-digest file"):
         preflight.simulator(_ogbench_run(), taskset, taskset.tasks[:1])
-
-
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    from pytest_wmrobust.models.dinowm.architecture import DinoWMConfig
-    from pytest_wmrobust.models.dinowm.checkpoint import save_checkpoint
-    from pytest_wmrobust.models.dinowm.model import DinoWM
-
-    torch.manual_seed(0)
-    return save_checkpoint(
-        DinoWM(DinoWMConfig(proprio_dim=6, encoder_depth=1, predictor_depth=1)),
-        tmp_path_factory.mktemp("ckpt") / "random.pt",
-        {"note": "random weights for plumbing tests"},
-    )
 
 
 def run(pytester, checkpoint, *extra):

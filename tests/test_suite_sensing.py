@@ -9,23 +9,8 @@ import base64
 import json
 
 import pytest
-import torch
-
-from pytest_wmrobust.models.dinowm.architecture import DinoWMConfig
-from pytest_wmrobust.models.dinowm.checkpoint import save_checkpoint
-from pytest_wmrobust.models.dinowm.model import DinoWM
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    torch.manual_seed(0)
-    return save_checkpoint(
-        DinoWM(DinoWMConfig(proprio_dim=6, encoder_depth=1, predictor_depth=1)),
-        tmp_path_factory.mktemp("ckpt") / "random.pt",
-        {"note": "random weights for plumbing tests"},
-    )
 
 
 def run(pytester, checkpoint, *extra):
