@@ -6,7 +6,7 @@ with ``--wm-fuzz-profile``; a user's other Hypothesis tests keep their own.
 
 * quick: derandomized (the same examples every run, on every worker, so no
   example database: Hypothesis ignores one when derandomized), 6 examples,
-  no deadline, and at most 15 new stage evaluations per test, shrinking
+  no deadline, and at most 15 distinct stage evaluations per test (memoised ones too), shrinking
   included: past that, new candidates are discarded and the smallest failure
   found so far is reported.
 * thorough: random, 200 examples, at most 600 evaluations per test, failures

@@ -103,3 +103,17 @@ def test_bisection_agrees_with_a_dense_sweep_on_the_shipped_model(tmp_path):
     first_fail = next(s for s, judged in sweep if not judged["representation"].passed)
     assert found.breaking_severity is not None
     assert abs(found.breaking_severity - first_fail) <= 2.0**-steps + 1e-9
+
+
+def test_the_search_budget_counts_what_a_search_asks_for_not_what_this_process_has_not_seen():
+    """Where a search stops cannot depend on what an earlier test in the same worker left in the memo."""
+    from pytest_wmrobust.probe import BudgetExhausted, Probe
+
+    probe = Probe(session=None)  # type: ignore[arg-type]  # no evaluation happens below: memo hits and a refusal
+    seen = object()
+    probe._internal[("low_light", (("gain", 0.5),), 0)] = seen  # as if another test had evaluated it
+    probe.allow(1)
+    assert probe.internal("low_light", {"gain": 0.5}, 0) is seen  # a memo hit still spends the budget
+    assert probe.internal("low_light", {"gain": 0.5}, 0) is seen  # asking again for the same setting does not
+    with pytest.raises(BudgetExhausted):
+        probe.internal("low_light", {"gain": 0.4}, 0)
