@@ -6,6 +6,8 @@ DINO-WM and LeWM papers line by line.
 
 from __future__ import annotations
 
+from typing import Protocol, cast
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -24,10 +26,23 @@ class Attention(nn.Module):
         self.dropout = dropout
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        q, k, v = self.split_heads(x)
+        return self.attend(q, k, v, mask)
+
+    def split_heads(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(B, N, D) -> queries, keys, values, each (B, heads, N, D / heads)."""
         b, n, d = x.shape
         q, k, v = self.qkv(x).view(b, n, 3, self.heads, d // self.heads).permute(2, 0, 3, 1, 4)
+        return q, k, v
+
+    def attend(self, q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        """Attention of ``q`` over ``k``/``v`` (as from ``split_heads``), heads merged and projected: (B, Nq, D)."""
         out = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=self.dropout if self.training else 0.0)
-        return self.proj(out.transpose(1, 2).reshape(b, n, d))
+        b, _, n, _ = out.shape
+        return self.proj(out.transpose(1, 2).reshape(b, n, -1))
+
+
+Modulation = tuple[torch.Tensor, ...] | None  # a conditioned block's shifts, scales and gates, per token
 
 
 class Block(nn.Module):
@@ -42,7 +57,15 @@ class Block(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(dim, hidden), nn.GELU(), nn.Dropout(dropout), nn.Linear(hidden, dim))
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
-        x = x + self.attn(self.norm1(x), mask)
+        return self.finish(x, self.attn(self.attn_input(x, None)[0], mask), None)
+
+    def attn_input(self, x: torch.Tensor, cond: torch.Tensor | None) -> tuple[torch.Tensor, Modulation]:
+        """What attention reads, and what ``finish`` needs again (nothing: this block is not conditioned)."""
+        return self.norm1(x), None
+
+    def finish(self, x: torch.Tensor, attended: torch.Tensor, modulation: Modulation) -> torch.Tensor:
+        """The residual after attention, then the MLP's."""
+        x = x + attended
         return x + self.mlp(self.norm2(x))
 
 
@@ -72,6 +95,55 @@ class PatchViT(nn.Module):
         for block in self.blocks:
             x = block(x)
         return self.norm(x)
+
+
+class FrameBlock(Protocol):
+    """A block that ``last_frame`` can run in parts: :class:`Block` and LeWM's conditioned block."""
+
+    attn: Attention
+
+    def attn_input(self, x: torch.Tensor, cond: torch.Tensor | None) -> tuple[torch.Tensor, Modulation]: ...
+
+    def finish(self, x: torch.Tensor, attended: torch.Tensor, modulation: Modulation) -> torch.Tensor: ...
+
+
+def last_frame(
+    blocks: nn.ModuleList,
+    shared: torch.Tensor,
+    own: torch.Tensor,
+    tokens: int,
+    shared_cond: torch.Tensor | None = None,
+    own_cond: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """The last frame's output of frame-causal ``blocks`` over the frames ``shared`` then ``own``: (B, tokens, D).
+
+    ``shared`` (1, S x tokens, D) holds the leading frames every batch entry has in common (S may be 0), ``own``
+    (B, R x tokens, D) the rest, R >= 1. The same numbers as running the blocks over the whole sequence with
+    :func:`frame_causal_mask` and keeping the last frame, without the work that answer does not need: frame
+    causality means the shared frames never see the others, so they run once for the whole batch, and the last
+    block computes its queries, residuals and MLP for the last frame only.
+    """
+    frame_blocks = [cast(FrameBlock, block) for block in blocks]
+    s, r = shared.shape[1] // tokens, own.shape[1] // tokens
+    frame = torch.arange(s + r, device=own.device).repeat_interleave(tokens)
+    own_mask = None if r == 1 else frame[s * tokens :, None] >= frame[None, :]
+    shared_mask = None if s <= 1 else frame[: s * tokens, None] >= frame[None, : s * tokens]
+    b = own.shape[0]
+    for i, block in enumerate(frame_blocks):
+        h, mod = block.attn_input(own, own_cond)
+        q, k, v = block.attn.split_heads(h)
+        if s:
+            hs, mod_s = block.attn_input(shared, shared_cond)
+            qs, ks, vs = block.attn.split_heads(hs)
+            k, v = torch.cat([ks.expand(b, -1, -1, -1), k], 2), torch.cat([vs.expand(b, -1, -1, -1), v], 2)
+            if i + 1 < len(blocks):
+                shared = block.finish(shared, block.attn.attend(qs, ks, vs, shared_mask), mod_s)
+        mask = own_mask
+        if i + 1 == len(blocks):  # the last block: the last frame's queries only, which see every frame
+            q, own, mask = q[:, :, -tokens:], own[:, -tokens:], None
+            mod = None if mod is None else tuple(m[:, -tokens:] for m in mod)
+        own = block.finish(own, block.attn.attend(q, k, v, mask), mod)
+    return own
 
 
 def frame_causal_mask(frames: int, tokens: int) -> torch.Tensor:

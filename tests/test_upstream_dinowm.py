@@ -126,8 +126,8 @@ def test_rollouts_match_upstream_at_every_step(model, ref, latents, steps):
     assert maxdiff(predicted.reshape(upstream.shape), upstream) < TOL
     if steps == 5:  # feeding patch 0's predicted proprio back to every patch (as before) drifts after the first step
 
-        def patch0(window, acts):
-            z = model._next(window, acts).reshape(2, model.shapes.patches, -1).clone()
+        def patch0(window, acts, shared):
+            z = model._next(window, acts, shared).reshape(2, model.shapes.patches, -1).clone()
             z[:, :, 64:] = z[:, :1, 64:]
             return z.flatten(1)
 

@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ..vit import Block, PatchViT, frame_causal_mask, patchify
+from ..vit import Block, PatchViT, frame_causal_mask, last_frame, patchify
 
 if TYPE_CHECKING:
     from .dinov2 import DinoV2Encoder
@@ -127,14 +127,33 @@ class Predictor(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """tokens (B, T, N, Dt), proprio (B, T, P), actions (B, T, A) -> next tokens and next proprio, same shapes."""
         b, t, n, _ = tokens.shape
-        extra = torch.cat([self.action_encoder(actions), self.proprio_encoder(proprio)], -1)
-        x = torch.cat([tokens, extra[:, :, None].expand(-1, -1, n, -1)], -1).reshape(b, t * n, -1)
-        x = x + self.pos[:, : t * n]
+        x = self.embed(tokens, proprio, actions, 0)
         mask = self.mask[: t * n, : t * n]
         for block in self.blocks:
             x = block(x, mask)
         x = self.norm(x).view(b, t, n, -1)
         return self.token_head(x), self.proprio_head(x.mean(2))
+
+    def next_frame(
+        self, tokens: torch.Tensor, proprio: torch.Tensor, actions: torch.Tensor, shared: int
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The last frame of ``forward`` ((B, N, Dt), (B, P)) computed as :func:`~models.vit.last_frame` does,
+        the first ``shared`` frames being the same for every batch entry (entry 0 is read)."""
+        n = tokens.shape[2]
+        own = self.embed(tokens[:, shared:], proprio[:, shared:], actions[:, shared:], shared)
+        common = self.embed(tokens[:1, :shared], proprio[:1, :shared], actions[:1, :shared], 0)
+        x = self.norm(last_frame(self.blocks, common, own, n))
+        return self.token_head(x), self.proprio_head(x.mean(1))
+
+    def embed(self, tokens: torch.Tensor, proprio: torch.Tensor, actions: torch.Tensor, first: int) -> torch.Tensor:
+        """Frames (B, T, N, Dt) with their proprio and actions -> (B, T x N, D) input tokens, the positions
+        those of frames ``first`` .. ``first + T - 1``."""
+        b, t, n, _ = tokens.shape
+        extra = torch.cat([self.action_encoder(actions), self.proprio_encoder(proprio)], -1)
+        x = torch.cat([tokens, extra[:, :, None].expand(-1, -1, n, -1)], -1).reshape(
+            b, t * n, extra.shape[-1] + tokens.shape[-1]
+        )
+        return x + self.pos[:, first * n : (first + t) * n]
 
 
 class MAEDecoder(nn.Module):

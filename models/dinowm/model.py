@@ -76,10 +76,10 @@ class DinoWM(NormalisedActions, nn.Module):
         """``rollout`` with gradients (training): autoregressive over the horizon, sliding the 3-frame window."""
         return slide(self._next, context, past_actions, actions)
 
-    def _next(self, window: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    def _next(self, window: torch.Tensor, actions: torch.Tensor, shared: int) -> torch.Tensor:
         tokens, proprio = self.split(window)
-        next_tokens, next_proprio = self.predictor(tokens, proprio, actions)
-        return torch.cat([next_tokens[:, -1].flatten(1), next_proprio[:, -1]], -1)
+        next_tokens, next_proprio = self.predictor.next_frame(tokens, proprio, actions, shared)
+        return torch.cat([next_tokens.flatten(1), next_proprio], -1)
 
     @property
     def distance_doc(self) -> str:

@@ -264,7 +264,8 @@ class OfficialDinoWM(NormalisedActions, nn.Module):
     def rollout(self, context: torch.Tensor, past_actions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         return slide(self._next, context, past_actions, actions)
 
-    def _next(self, window: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    def _next(self, window: torch.Tensor, actions: torch.Tensor, shared: int) -> torch.Tensor:
+        """The upstream predictor over the whole window (``shared`` is not used: its numbers are upstream's)."""
         b, t, _ = window.shape
         p = self.shapes.patches
         z = window.reshape(b, t, p, -1)

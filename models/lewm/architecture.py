@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
-from ..vit import Attention, PatchViT, frame_causal_mask
+from ..vit import Attention, Modulation, PatchViT, frame_causal_mask, last_frame
 
 
 @dataclass(frozen=True)
@@ -86,9 +86,21 @@ class AdaLNBlock(nn.Module):
         nn.init.zeros_(gates.weight)
         nn.init.zeros_(gates.bias)
 
-    def forward(self, x: torch.Tensor, cond: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, cond: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        h, modulation = self.attn_input(x, cond)
+        return self.finish(x, self.attn(h, mask), modulation)
+
+    def attn_input(self, x: torch.Tensor, cond: torch.Tensor | None) -> tuple[torch.Tensor, Modulation]:
+        """What attention reads (the shifted and scaled norm), and the gates and MLP modulation ``finish`` needs."""
+        assert cond is not None, "a conditioned block needs its condition"
         shift1, scale1, gate1, shift2, scale2, gate2 = self.modulation(cond).chunk(6, -1)
-        x = x + gate1 * self.attn(self.norm1(x) * (1 + scale1) + shift1, mask)
+        return self.norm1(x) * (1 + scale1) + shift1, (gate1, shift2, scale2, gate2)
+
+    def finish(self, x: torch.Tensor, attended: torch.Tensor, modulation: Modulation) -> torch.Tensor:
+        """The gated residual after attention, then the modulated, gated MLP's."""
+        assert modulation is not None
+        gate1, shift2, scale2, gate2 = modulation
+        x = x + gate1 * attended
         return x + gate2 * self.mlp(self.norm2(x) * (1 + scale2) + shift2)
 
 
@@ -120,6 +132,16 @@ class Predictor(nn.Module):
         for block in self.blocks:
             x = block(x, cond, mask)
         return self.out(self.norm(x))
+
+    def next_embedding(self, embeddings: torch.Tensor, actions: torch.Tensor, shared: int) -> torch.Tensor:
+        """``forward(...)[:, -1]`` computed as :func:`~models.vit.last_frame` does, the first ``shared`` frames
+        being the same for every batch entry (entry 0 is read): (B, D)."""
+        t = embeddings.shape[1]
+        pos = self.pos[:, :t]
+        shared_x = self.inp(embeddings[:1, :shared]) + pos[:, :shared]
+        own_x = self.inp(embeddings[:, shared:]) + pos[:, shared:]
+        cond_s, cond_o = self.action_encoder(actions[:1, :shared]), self.action_encoder(actions[:, shared:])
+        return self.out(self.norm(last_frame(self.blocks, shared_x, own_x, 1, cond_s, cond_o)))[:, -1]
 
 
 def sigreg(z: torch.Tensor, directions: int, generator: torch.Generator | None = None, knots: int = 17) -> torch.Tensor:

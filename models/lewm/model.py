@@ -55,7 +55,7 @@ class LeWM(NormalisedActions, nn.Module):
 
     def unroll(self, context: torch.Tensor, past_actions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """``rollout`` with gradients (training)."""
-        return slide(lambda window, acts: self.predictor(window, acts)[:, -1], context, past_actions, actions)
+        return slide(self.predictor.next_embedding, context, past_actions, actions)
 
     @property
     def distance_doc(self) -> str:

@@ -346,7 +346,8 @@ class UpstreamLeWM(NormalisedActions, nn.Module):
         out = self.nets.predictor(embeddings, self.nets.action_encoder(actions))
         return self.nets.pred_proj(out.flatten(0, 1)).view(*out.shape[:2], -1)
 
-    def _next(self, window: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    def _next(self, window: torch.Tensor, actions: torch.Tensor, shared: int) -> torch.Tensor:
+        """The upstream predictor over the whole window (``shared`` is not used: its numbers are upstream's)."""
         return self.predict(window, actions)[:, -1]
 
     @property
