@@ -1,12 +1,13 @@
 """One full CEM plan (300 samples x 30 iterations x horizon 5) per shipped model, beside its hardware bound.
 
     python benchmarks/bench_planning.py [--runs dinowm@scene-drawer,lewm@cube] [--threads 1] [--repeats 3]
+                                        [--precisions fp32,bf16]
 
 The bound is the same number of raw matrix multiplications of the same shapes
-(every Linear layer the predictor runs during the plan, recorded by forward
-hooks on one rollout step, replayed as bare ``torch.mm``), timed in the same
-run: the ratio says how much the model code adds on top of the arithmetic it
-cannot avoid. Default: every shipped model.
+and precision (every Linear layer the predictor runs during the plan, recorded
+by forward hooks on one CEM iteration's rollout, replayed as bare ``torch.mm``),
+timed in the same run: the ratio says how much the model code adds on top of
+the arithmetic it cannot avoid. Default: every shipped model, in fp32 and bf16.
 """
 
 from __future__ import annotations
@@ -19,7 +20,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from pytest_wmrobust.models.rollout import DTYPES
 from pytest_wmrobust.planning import CEMPlanner, CEMSettings
+from pytest_wmrobust.precision import apply, has_amx
 from pytest_wmrobust.wm import load_model
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -30,8 +33,11 @@ def shipped() -> list[str]:
     return [f"{p.parent.name}@{p.stem}" for p in sorted(MODELS.glob("*/*.pt"))]
 
 
-def linear_shapes(model, context: torch.Tensor, past: torch.Tensor, samples: int) -> list[tuple[int, int, int]]:
-    """(rows, in, out) of every Linear the predictor runs in one rollout step of ``samples`` candidates."""
+def linear_shapes(
+    model, context: torch.Tensor, past: torch.Tensor, samples: int, horizon: int
+) -> list[tuple[int, int, int]]:
+    """(rows, in, out) of every Linear the predictor runs in one rollout of ``samples`` candidates (one CEM
+    iteration)."""
     shapes: list[tuple[int, int, int]] = []
     hooks = [
         m.register_forward_hook(
@@ -41,7 +47,7 @@ def linear_shapes(model, context: torch.Tensor, past: torch.Tensor, samples: int
         if isinstance(m, torch.nn.Linear)
     ]
     try:
-        model.rollout(context, past, torch.zeros(samples, 1, past.shape[-1]))
+        model.rollout(context, past, torch.zeros(samples, horizon, past.shape[-1]))
     finally:
         for h in hooks:
             h.remove()
@@ -53,40 +59,47 @@ def main() -> None:
     parser.add_argument("--runs", default=",".join(shipped()), help="model@env pairs (default: every shipped model)")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--precisions", default="fp32,bf16", help="rollout precisions to time (default both)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     settings = CEMSettings()
+    calls = settings.iterations
+    print(
+        f"AMX: {has_amx()}; {args.threads} thread(s); CEM {settings.samples}x{settings.iterations}x{settings.horizon}"
+    )
     for run in args.runs.split(","):
         spec, _, env = run.partition("@")
-        model = load_model(spec, env)
         rng = np.random.default_rng(0)
         frames = rng.integers(0, 256, (1, 3, 224, 224, 3), dtype=np.uint8)
-        proprio_dim = getattr(model.cfg, "proprio_dim", 0)
-        proprio = np.zeros((1, 3, proprio_dim), np.float32) if proprio_dim else None
-        context = model.encode(frames, proprio)
-        goal = model.encode(frames[:, -1:], None if proprio is None else proprio[:, -1:])[:, 0]
-        past = torch.zeros(1, model.history - 1, model.frameskip * model.env_action_dim)
-        planner = CEMPlanner(model, settings)
-        shapes = linear_shapes(model, context, past, settings.samples)
-        mats = [(torch.randn(r, i), torch.randn(i, o)) for r, i, o in shapes]
-        calls = settings.iterations * settings.horizon
-        plan_times, mm_times = [], []
-        for rep in range(args.repeats):  # alternate, so both see the same machine state
-            start = time.perf_counter()
-            planner.plan(context, past, goal, seed=rep)
-            plan_times.append(time.perf_counter() - start)
-            start = time.perf_counter()
-            for _ in range(calls):
-                for a, b in mats:
-                    torch.mm(a, b)
-            mm_times.append(time.perf_counter() - start)
-        flops = 2 * calls * sum(r * i * o for r, i, o in shapes)
-        p, m = statistics.median(plan_times), statistics.median(mm_times)
-        print(
-            f"{spec} on {env}, {args.threads} thread(s): full CEM plan {settings.samples}x{settings.iterations}x"
-            f"{settings.horizon} median {p:.2f} s; the same {calls * len(shapes)} matmuls alone {m:.2f} s "
-            f"({flops / 1e9:.0f} GFLOP, {flops / m / 1e9:.1f} GFLOP/s); plan / matmuls = {p / m:.2f}"
-        )
+        for precision in args.precisions.split(","):
+            model = load_model(spec, env)
+            proprio_dim = getattr(model.cfg, "proprio_dim", 0)
+            proprio = np.zeros((1, 3, proprio_dim), np.float32) if proprio_dim else None
+            context = model.encode(frames, proprio)
+            goal = model.encode(frames[:, -1:], None if proprio is None else proprio[:, -1:])[:, 0]
+            past = torch.zeros(1, model.history - 1, model.frameskip * model.env_action_dim)
+            shapes = linear_shapes(model, context, past, settings.samples, settings.horizon)
+            apply(model, precision)
+            planner = CEMPlanner(model, settings)
+            dtype = DTYPES[precision]
+            mats = [(torch.randn(r, i).to(dtype), torch.randn(i, o).to(dtype)) for r, i, o in shapes]
+            plan_times, mm_times = [], []
+            for rep in range(args.repeats):  # alternate, so both see the same machine state
+                start = time.perf_counter()
+                planner.plan(context, past, goal, seed=rep)
+                plan_times.append(time.perf_counter() - start)
+                start = time.perf_counter()
+                for _ in range(calls):
+                    for a, b in mats:
+                        torch.mm(a, b)
+                mm_times.append(time.perf_counter() - start)
+            flops = 2 * calls * sum(r * i * o for r, i, o in shapes)
+            p, m = statistics.median(plan_times), statistics.median(mm_times)
+            print(
+                f"{spec} on {env}, {precision}: full CEM plan median {p:.2f} s; its {calls * len(shapes)} matmuls "
+                f"alone {m:.2f} s ({flops / 1e9:.0f} GFLOP, {flops / m / 1e9:.1f} GFLOP/s)"
+                f"; plan / matmuls = {p / m:.2f}"
+            )
 
 
 if __name__ == "__main__":

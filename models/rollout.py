@@ -1,10 +1,13 @@
-"""Autoregressive rollout over a sliding history window, shared by the shipped models."""
+"""Autoregressive rollout over a sliding history window, shared by the shipped models, in fp32 or bf16."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
 import torch
+from torch import nn
+
+DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
 
 NextLatent = Callable[[torch.Tensor, torch.Tensor, int], torch.Tensor]
 
@@ -31,3 +34,30 @@ def slide(
         window = torch.cat([window[:, 1:], nxt[:, None]], 1)
         acts = acts[:, 1:]
     return torch.stack(out, 1)
+
+
+class SlidingRollout:
+    """``rollout`` for a model with an ``unroll`` and a ``predictor`` network, in the precision ``compute_in`` set.
+
+    In bf16 the predictor's weights are cast once and the rollout's inputs on entry; the predicted latents come
+    back as fp32, so costs and every stage are computed in fp32 either way.
+    """
+
+    predictor: nn.Module
+    precision: str = "fp32"
+
+    def unroll(self, context: torch.Tensor, past_actions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """The model's rollout with gradients (training), in the predictor's dtype."""
+        raise NotImplementedError
+
+    def compute_in(self, precision: str) -> None:
+        """Roll out in ``precision`` ("fp32" or "bf16") from now on."""
+        if precision not in DTYPES:
+            raise ValueError(f"precision {precision!r}: allowed {', '.join(DTYPES)}")
+        self.predictor.to(DTYPES[precision])
+        self.precision = precision
+
+    @torch.no_grad()
+    def rollout(self, context: torch.Tensor, past_actions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        dtype = DTYPES[self.precision]
+        return self.unroll(context.to(dtype), past_actions.to(dtype), actions.to(dtype)).float()

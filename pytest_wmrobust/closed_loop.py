@@ -168,17 +168,18 @@ class Agent:
 
 def _evaluate_one(args: tuple) -> dict:
     """Worker: load the model once per process, run one task clean."""
-    from . import envs
+    from . import envs, precision
     from . import tasks as tasks_mod
     from .planning import CEMSettings
     from .wm import load_model
 
-    spec, env_name, checkpoint, settings, index, run_seed = args
-    key = (spec, env_name, checkpoint, settings)
+    spec, env_name, checkpoint, settings, index, run_seed, asked = args
+    key = (spec, env_name, checkpoint, settings, asked)
     if _WORKER.get("key") != key:
         torch.set_num_threads(1)
         env = envs.make(env_name)
         model = load_model(spec, env_name, checkpoint)
+        precision.apply(model, precision.resolve(asked, model, "cpu"))
         _WORKER.update(
             key=key,
             agent=Agent(env, model, CEMPlanner(model, CEMSettings(**settings))),
@@ -197,9 +198,11 @@ def main(argv: list[str] | None = None) -> None:
     import json
     import multiprocessing as mp
 
+    from . import precision
     from . import tasks as tasks_mod
     from .planning import PROFILES
     from .progress import Progress
+    from .wm import load_model
 
     parser = argparse.ArgumentParser(prog="python -m pytest_wmrobust.closed_loop", description=main.__doc__)
     parser.add_argument("--wm", required=True)
@@ -209,18 +212,20 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--tasks", type=int, default=None, help="first N tasks")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--precision", default="auto", choices=precision.PRECISIONS, help="as --wm-precision")
     parser.add_argument("--out", default=None, help="write per-task results as JSON")
     args = parser.parse_args(argv)
+    resolved = precision.resolve(args.precision, load_model(args.wm, args.env, args.checkpoint), "cpu")
     taskset = tasks_mod.load(args.env)
     n = min(args.tasks or len(taskset), len(taskset))
     settings = tuple(sorted(PROFILES[args.profile].to_dict().items()))
-    jobs = [(args.wm, args.env, args.checkpoint, settings, i, args.seed) for i in range(n)]
+    jobs = [(args.wm, args.env, args.checkpoint, dict(settings), i, args.seed, resolved) for i in range(n)]
     results = []
     with (
-        Progress(n, "tasks", f"clean {args.wm} on {args.env}") as bar,
+        Progress(n, "tasks", f"clean {args.wm} on {args.env} ({resolved})") as bar,
         mp.get_context("spawn").Pool(args.workers) as pool,
     ):
-        for res in pool.imap(_evaluate_one, [(a, b, c, dict(d), e, f) for a, b, c, d, e, f in jobs]):
+        for res in pool.imap(_evaluate_one, jobs):
             results.append(res)
             bar.update(1, extra=f"success {sum(r['success'] for r in results)}/{len(results)}")
     rate = sum(r["success"] for r in results) / n
@@ -239,7 +244,11 @@ def main(argv: list[str] | None = None) -> None:
             argv if argv is not None else __import__("sys").argv[1:]
         )
         write_text_atomic(
-            args.out, json.dumps({"settings": dict(settings), "command": command, "results": results}, indent=1)
+            args.out,
+            json.dumps(
+                {"settings": dict(settings), "precision": resolved, "command": command, "results": results},
+                indent=1,
+            ),
         )
 
 

@@ -14,6 +14,7 @@ from typing import Any
 import pytest
 
 from . import registry
+from .precision import PRECISIONS
 
 
 @dataclass(frozen=True)
@@ -174,6 +175,15 @@ OPTIONS: tuple[Option, ...] = (
         "ogbench (OGBench's default quality, what upstream models were trained on; ~20x slower per frame)",
         _choice("render", registry.RENDERS),
         default="fast",
+        metavar="NAME",
+    ),
+    Option(
+        "--wm-precision",
+        "wm_precision",
+        "what the model's rollouts compute in: auto (default; bf16 where the CPU has AMX and the model offers it, "
+        "else fp32), fp32 or bf16; recorded in the report, cache keys and gate identity",
+        _choice("precision", PRECISIONS),
+        default="auto",
         metavar="NAME",
     ),
     Option("--wm-checkpoint", "wm_checkpoint", "weights to load instead of the shipped ones", str, metavar="PATH"),

@@ -89,12 +89,12 @@ def _preflight(config: pytest.Config, settings: RunSettings, gate: tuple[dict, l
         taskset = tasks.load(settings.env)
         preflight.task_numbers(settings, len(taskset))
         preflight.device(settings.device)
-        preflight.models(settings)
+        precisions = preflight.models(settings)
         run_tasks = tasks.pick(taskset, settings.tasks)
         drift = preflight.simulator(settings, taskset, run_tasks)
         if gate is not None:
             preflight.baseline_identity(
-                settings, taskset, stack.numerics(settings.device, render=settings.render), gate[0]
+                settings, taskset, stack.numerics(settings.device, precisions[settings.wm], settings.render), gate[0]
             )
     except (preflight.PreflightError, tasks.TaskSetError) as err:
         raise pytest.UsageError(str(err)) from None

@@ -86,17 +86,20 @@ def device(spec: str) -> None:
         raise PreflightError(f"--wm-device {spec}: MPS is not available here; use --wm-device cpu")
 
 
-def models(settings: RunSettings) -> dict:
-    """Load every model of the run once (on the CPU), so a bad factory or checkpoint fails now; returns them by spec."""
+def models(settings: RunSettings) -> dict[str, str]:
+    """Load every model of the run once (on the CPU), so a bad factory, checkpoint or precision fails now;
+    returns each spec's resolved precision (``precision.resolve``: what its sessions will record)."""
+    from .precision import resolve
     from .wm import CheckpointError, load_model
 
-    loaded = {}
+    precisions = {}
     for spec in settings.models:
         try:
-            loaded[spec] = load_model(spec, settings.env, settings.checkpoint, "cpu")
+            model = load_model(spec, settings.env, settings.checkpoint, "cpu")
+            precisions[spec] = resolve(settings.precision, model, settings.device)
         except (CheckpointError, ValueError) as err:
             raise PreflightError(str(err)) from None
-    return loaded
+    return precisions
 
 
 def simulator(settings: RunSettings, taskset: TaskSet, tasks: list[Task]) -> dict | None:

@@ -84,6 +84,7 @@ class WmSession:
         self._goals: dict[str, torch.Tensor] = {}
         self.frontiers: dict[str, dict] = {}
         self.recoveries: dict[str, dict] = {}
+        self.precision = ""  # --wm-precision resolved for the model: "fp32" or "bf16", set with ``agent``
 
     @cached_property
     def env(self) -> ManipEnv:
@@ -108,6 +109,7 @@ class WmSession:
     def agent(self) -> Agent:
         import torch
 
+        from . import precision
         from .closed_loop import Agent
         from .planning import PROFILES, CEMPlanner
         from .wm import load_model
@@ -117,6 +119,8 @@ class WmSession:
         count = torch.cuda.device_count() if spec.startswith("cuda") else 1
         device = worker_device(spec, os.environ.get("PYTEST_XDIST_WORKER"), count)
         model = load_model(self.model, self.settings.env, self.settings.checkpoint, device)
+        self.precision = precision.resolve(self.settings.precision, model, spec)
+        precision.apply(model, self.precision)
         return Agent(self.env, model, CEMPlanner(model, PROFILES[self.settings.profile]))
 
     @cached_property
@@ -152,7 +156,8 @@ class WmSession:
         """The numeric stack of this process (``stack.numerics``): part of every cache key and of the report."""
         from . import stack
 
-        return stack.numerics(self.settings.device, "fp32", self.settings.render)
+        _ = self.agent  # loading the model resolves the precision (``precision.resolve``)
+        return stack.numerics(self.settings.device, self.precision, self.settings.render)
 
     def run_fields(self) -> dict:
         """What identifies this run's numbers (also the clean-cache key, with the task id)."""

@@ -22,6 +22,7 @@ class RunSettings:
     conditions: tuple[str, ...] = ()
     profile: str = "paper"
     render: str = "fast"  # --wm-render: the envs.RENDERS settings every frame of the run is rendered with
+    precision: str = "auto"  # --wm-precision as asked; each session resolves it for its model (``precision``)
     checkpoint: str | None = None
     device: str = "cpu"
     threads: int = 1
@@ -73,6 +74,7 @@ class RunSettings:
             conditions=v["wm_conditions"] or (),
             profile=v["wm_profile"],
             render=v["wm_render"],
+            precision=v["wm_precision"],
             checkpoint=v["wm_checkpoint"],
             device=v["wm_device"],
             threads=v["wm_threads"],

@@ -56,7 +56,7 @@ def test_run_settings_carry_the_render_to_the_numerics(tmp_path):
     from pytest_wmrobust.session import WmSession
 
     made = {
-        r: WmSession(RunSettings(wm="dinowm", suite=None, seed=0, render=r), tmp_path).numerics
+        r: WmSession(RunSettings(wm="dinowm", suite=None, seed=0, render=r, precision="fp32"), tmp_path).numerics
         for r in registry.RENDERS
     }
     assert made["fast"] == stack.numerics("cpu", "fp32") and made["ogbench"] == stack.numerics("cpu", "fp32", "ogbench")
@@ -187,7 +187,7 @@ def test_ogbench_run_records_its_render_and_keys_its_cache_apart(pytester, check
     run_follows_report(fast, b)
     assert (a["render"], b["render"]) == ("ogbench", "fast")
     assert a["numerics"]["simulator"]["render"] == asdict(envs.OGBENCH_DEFAULT)
-    assert b["numerics"] == stack.numerics("cpu", "fp32") != a["numerics"]
+    assert b["numerics"] == stack.numerics("cpu", b["numerics"]["precision"]) != a["numerics"]
     assert a["simulator_drift"] is None and b["simulator_drift"] is None  # both renders matched their digests
     assert b["clean_runs"]["computed"] == 1 and b["clean_runs"]["reused"] == 0
     assert b["degraded_runs"]["computed"] == 1 and b["degraded_runs"]["reused"] == 0

@@ -8,11 +8,11 @@ from torch import nn
 
 from ..actions import NormalisedActions
 from ..pixels import check_frames, to_images
-from ..rollout import slide
+from ..rollout import SlidingRollout, slide
 from .architecture import DinoWMConfig, Predictor, make_encoder
 
 
-class DinoWM(NormalisedActions, nn.Module):
+class DinoWM(SlidingRollout, NormalisedActions, nn.Module):
     """DINO-WM world model implementing :class:`pytest_wmrobust.wm.WorldModel`."""
 
     name = "dinowm"
@@ -21,6 +21,7 @@ class DinoWM(NormalisedActions, nn.Module):
     action_std: torch.Tensor
     proprio_mean: torch.Tensor
     proprio_std: torch.Tensor
+    predictor: Predictor
     provenance: dict  # set by the loader: where the weights came from
     trained_env: str | None  # set by the loader: the env of the training data
 
@@ -67,10 +68,6 @@ class DinoWM(NormalisedActions, nn.Module):
         """(..., L) -> tokens (..., N, Dt), proprio (..., P)."""
         n, d = self.cfg.tokens, self.cfg.token_dim
         return z[..., : n * d].reshape(*z.shape[:-1], n, d), z[..., n * d :]
-
-    @torch.no_grad()
-    def rollout(self, context: torch.Tensor, past_actions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        return self.unroll(context, past_actions, actions)
 
     def unroll(self, context: torch.Tensor, past_actions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """``rollout`` with gradients (training): autoregressive over the horizon, sliding the 3-frame window."""

@@ -8,17 +8,18 @@ from torch import nn
 
 from ..actions import NormalisedActions
 from ..pixels import check_frames, to_images
-from ..rollout import slide
+from ..rollout import SlidingRollout, slide
 from .architecture import Encoder, LeWMConfig, Predictor
 
 
-class LeWM(NormalisedActions, nn.Module):
+class LeWM(SlidingRollout, NormalisedActions, nn.Module):
     """LeWM world model implementing :class:`pytest_wmrobust.wm.WorldModel` (pixels only, no proprioception)."""
 
     name = "lewm"
     NORMS = ("action_mean", "action_std")
     action_mean: torch.Tensor  # buffers (register_buffer), declared for the type checker
     action_std: torch.Tensor
+    predictor: Predictor
     provenance: dict  # set by the loader: where the weights came from
     trained_env: str | None  # set by the loader: the env of the training data
 
@@ -48,10 +49,6 @@ class LeWM(NormalisedActions, nn.Module):
     def encode(self, frames: np.ndarray, proprio: np.ndarray | None = None) -> torch.Tensor:
         """Frames (B, T, h, w, 3) uint8 -> embeddings (B, T, D); ``proprio`` is accepted, unused (LeWM sees pixels)."""
         return self.embed(check_frames(self.name, frames))
-
-    @torch.no_grad()
-    def rollout(self, context: torch.Tensor, past_actions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        return self.unroll(context, past_actions, actions)
 
     def unroll(self, context: torch.Tensor, past_actions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """``rollout`` with gradients (training)."""
