@@ -36,10 +36,16 @@ class Attention(nn.Module):
         return q, k, v
 
     def attend(self, q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
-        """Attention of ``q`` over ``k``/``v`` (as from ``split_heads``), heads merged and projected: (B, Nq, D)."""
+        """Attention of ``q`` over ``k``/``v`` (as from ``split_heads``), heads merged and projected: (B, Nq, D).
+
+        bf16 inputs on the CPU are attended in fp32: at these head sizes torch's fp32 CPU kernel is the faster one
+        (and the softmax the more exact)."""
+        dtype = q.dtype
+        if dtype == torch.bfloat16 and q.device.type == "cpu":
+            q, k, v = q.float(), k.float(), v.float()
         out = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=self.dropout if self.training else 0.0)
         b, _, n, _ = out.shape
-        return self.proj(out.transpose(1, 2).reshape(b, n, -1))
+        return self.proj(out.transpose(1, 2).reshape(b, n, -1).to(dtype))
 
 
 Modulation = tuple[torch.Tensor, ...] | None  # a conditioned block's shifts, scales and gates, per token

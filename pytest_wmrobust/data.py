@@ -34,7 +34,7 @@ if TYPE_CHECKING:  # the envs import mujoco
     from .envs.manip_env import ManipEnv
 
 FORMAT_VERSION = 1
-IMAGE_SIZE = 64
+IMAGE_SIZE = 64  # the default input size: the shipped models'
 FIELDS = ("frames", "actions", "proprio", "object")
 
 
@@ -156,11 +156,11 @@ def next_target(env: ManipEnv, rng: np.random.Generator) -> np.ndarray:
     return np.array([xy[0], xy[1], env.object_position()[2]])
 
 
-def _collect_one(args: tuple[str, int, int, float, int]) -> tuple[str, bytes, int, float]:
+def _collect_one(args: tuple[str, int, int, float, int, int]) -> tuple[str, bytes, int, float]:
     """Worker: one episode of two oracle motions (drawer: open then close or the reverse; cube: two moves)."""
     import cv2
 
-    env_name, seed, index, noise, max_steps = args
+    env_name, seed, index, noise, max_steps, size = args
     start = time.perf_counter()
     env = _worker_env(env_name)
     rng = np.random.default_rng(stable_seed(seed, env_name, index))
@@ -168,7 +168,7 @@ def _collect_one(args: tuple[str, int, int, float, int]) -> tuple[str, bytes, in
     frames, actions, proprio, objects = [], [], [], []
 
     def record(frame: np.ndarray) -> None:
-        frames.append(cv2.resize(frame, (IMAGE_SIZE, IMAGE_SIZE), interpolation=cv2.INTER_AREA))
+        frames.append(cv2.resize(frame, (size, size), interpolation=cv2.INTER_AREA))
         proprio.append(env.proprio())
         objects.append(env.object_position())
 
@@ -204,13 +204,16 @@ def collect(
     noise: float = 0.1,
     workers: int | None = None,
     max_steps: int = 300,
+    image_size: int = IMAGE_SIZE,
 ) -> Path:
     """Collect ``episodes`` noisy oracle episodes into ``out`` (resumable; parallel over processes)."""
     import multiprocessing as mp
 
     out.mkdir(parents=True, exist_ok=True)
     manifest_path = out / "manifest.json"
-    settings = {"env": env, "seed": seed, "noise": noise, "max_steps": max_steps, "image_size": IMAGE_SIZE}
+    if not 16 <= image_size <= 224:
+        raise ValueError(f"image size {image_size!r}: allowed 16..224 (frames are rendered at 224 px, then resized)")
+    settings = {"env": env, "seed": seed, "noise": noise, "max_steps": max_steps, "image_size": image_size}
     manifest: dict[str, Any] = {"format_version": FORMAT_VERSION, **settings, "episodes": {}}
     if manifest_path.exists():
         old = json.loads(manifest_path.read_text())
@@ -231,7 +234,7 @@ def collect(
     frames_per_second = 45.0 * workers  # one process renders and steps ~45 frames/s on this project's machines
     print(
         f"collect {env}: {len(todo)} episodes to go ({len(done)} already verified), {workers} processes; estimate "
-        f"~{len(todo) * per_episode} frames, ~{len(todo) * per_episode * 2e3 / 1e6:.0f} MB, "
+        f"~{len(todo) * per_episode} frames, ~{len(todo) * per_episode * 2e3 * (image_size / 64) ** 2 / 1e6:.0f} MB, "
         f"~{len(todo) * per_episode / frames_per_second / 60:.0f} min",
         flush=True,
     )
@@ -239,7 +242,7 @@ def collect(
     start = time.perf_counter()
     ctx = mp.get_context("spawn")
     with Progress(episodes, "episodes", f"collect {env}", done=len(done)) as bar, ctx.Pool(workers) as pool:
-        jobs = [(env, seed, i, noise, max_steps) for i in todo]
+        jobs = [(env, seed, i, noise, max_steps, image_size) for i in todo]
         fresh = 0
         for name, data, frames, _ in pool.imap_unordered(_collect_one, jobs):
             write_bytes_atomic(out / name, data)
@@ -265,11 +268,14 @@ def main(argv: list[str] | None = None) -> None:
     c.add_argument("--noise", type=float, default=0.1, help="Gaussian action noise std (OGBench's data uses noise)")
     c.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     c.add_argument("--max-steps", type=int, default=300)
+    c.add_argument("--image-size", type=int, default=IMAGE_SIZE, help=f"frame size stored (default {IMAGE_SIZE})")
     v = sub.add_parser("verify", help="check every episode of a dataset against its manifest")
     v.add_argument("root", type=Path)
     args = parser.parse_args(argv)
     if args.command == "collect":
-        collect(args.env, args.episodes, args.out, args.seed, args.noise, args.workers, args.max_steps)
+        collect(
+            args.env, args.episodes, args.out, args.seed, args.noise, args.workers, args.max_steps, args.image_size
+        )
     else:
         ds = Dataset(args.root)
         eps = ds.load()

@@ -1,6 +1,6 @@
 """What every shipped model's training command shares: windows of episodes, run folders, resuming.
 
-A run folder holds ``state.pt`` (the latest resumable state, written atomically)
+A run folder holds ``<stage>.pt`` per training stage (its latest resumable state, written atomically)
 and ``log.jsonl`` (one line per evaluation: step, train and validation loss).
 Killing a run and starting the same command again continues where it stopped.
 """

@@ -6,8 +6,10 @@
 Per task, with the task's own planning seed: the first action block of the clean plan in fp32 and in bf16
 (their distance, relative to the fp32 block's norm), the fp32 winner's rank among the 300 iteration-0
 candidates scored in bf16 (Stage 3's statistic, with bf16 in place of the degraded scores), and whether the
-two precisions pick the same top candidate. Clean success per precision comes from the closed-loop runs
-(``python -m pytest_wmrobust.closed_loop --precision fp32|bf16``).
+two precisions pick the same top candidate. Two yardsticks beside bf16, measured the same way against fp32:
+fp32 summed in another order (the predictor run over the whole window, as in training: the same arithmetic,
+differences of 1e-7) and fp32 with another planning seed (what CEM's sampling alone changes). Clean success
+per precision comes from the closed-loop runs (``python -m pytest_wmrobust.closed_loop --precision fp32|bf16``).
 """
 
 from __future__ import annotations
@@ -23,14 +25,33 @@ import torch
 _WORKER: dict = {}
 
 
-def _agent(spec: str, env_name: str, profile: str, precision_name: str):
+VARIANTS = ("fp32", "bf16", "fp32-whole-window", "fp32-other-seed")
+
+
+def _whole_window(model) -> None:
+    """Make a shipped model's rollout run the predictor over the whole window, keeping the last frame."""
+    predictor = model.predictor
+    if hasattr(predictor, "next_frame"):  # DINO-WM
+
+        def next_frame(tokens, proprio, actions, shared):
+            t, p = predictor(tokens, proprio, actions)
+            return t[:, -1], p[:, -1]
+
+        predictor.next_frame = next_frame
+    else:  # LeWM
+        predictor.next_embedding = lambda embeddings, actions, shared: predictor(embeddings, actions)[:, -1]
+
+
+def _agent(spec: str, env_name: str, profile: str, variant: str):
     from pytest_wmrobust import envs, precision
     from pytest_wmrobust.closed_loop import Agent
     from pytest_wmrobust.planning import PROFILES, CEMPlanner
     from pytest_wmrobust.wm import load_model
 
     model = load_model(spec, env_name)
-    precision.apply(model, precision_name)
+    precision.apply(model, "bf16" if variant == "bf16" else "fp32")
+    if variant == "fp32-whole-window":
+        _whole_window(model)
     return Agent(envs.make(env_name), model, CEMPlanner(model, PROFILES[profile]))
 
 
@@ -42,22 +63,26 @@ def _one(args: tuple) -> dict:
         torch.set_num_threads(1)
         _WORKER.update(
             taskset=tasks_mod.load(env_name),
-            agents={p: _agent(spec, env_name, profile, p) for p in ("fp32", "bf16")},
+            agents={v: _agent(spec, env_name, profile, v) for v in VARIANTS if v != "fp32-other-seed"},
         )
     task = _WORKER["taskset"].tasks[index]
     out: dict = {"task": task.id}
     calls, scores = {}, {}
-    for name, agent in _WORKER["agents"].items():
+    for name in VARIANTS:
+        agent = _WORKER["agents"]["fp32" if name == "fp32-other-seed" else name]
         goal = agent.goal(task)
-        call = agent.first_call(task, None, 0, goal)
+        call = agent.first_call(task, None, 1 if name == "fp32-other-seed" else 0, goal)
         calls[name] = call
-        context = agent.context(call.window)
-        scores[name] = agent.planner.score(context, call.past_actions, goal, call.plan.candidates)
-    a32, a16 = calls["fp32"].plan.actions[0], calls["bf16"].plan.actions[0]
-    out["first_action_rel_diff"] = float(np.linalg.norm(a16 - a32) / np.linalg.norm(a32))
+        context = agent.context(call.window)  # Stage 3 scores the fp32 run's candidates under every variant
+        scores[name] = agent.planner.score(context, call.past_actions, goal, calls["fp32"].plan.candidates)
+    a32 = calls["fp32"].plan.actions[0]
     winner = int(scores["fp32"].argmin())
-    out["fp32_winner_rank_in_bf16"] = int((scores["bf16"] < scores["bf16"][winner]).sum()) + 1
-    out["same_top"] = bool(int(scores["bf16"].argmin()) == winner)
+    for name in VARIANTS[1:]:
+        first = calls[name].plan.actions[0]
+        out[name] = {"first_action_rel_diff": float(np.linalg.norm(first - a32) / np.linalg.norm(a32))}
+        if name != "fp32-other-seed":  # the same model scores the same candidates: Stage 3 cannot differ
+            out[name]["fp32_winner_rank"] = int((scores[name] < scores[name][winner]).sum()) + 1
+            out[name]["same_top"] = bool(int(scores[name].argmin()) == winner)
     return out
 
 
@@ -83,14 +108,19 @@ def main() -> None:
         for r in pool.imap(_one, [(args.wm, args.env, args.profile, i) for i in range(n)]):
             results.append(r)
             bar.update(1)
-    summary = {
-        "tasks": n,
-        "first_action_rel_diff_median": statistics.median(r["first_action_rel_diff"] for r in results),
-        "first_action_rel_diff_max": max(r["first_action_rel_diff"] for r in results),
-        "same_top": sum(r["same_top"] for r in results),
-        "fp32_winner_rank_in_bf16_median": statistics.median(r["fp32_winner_rank_in_bf16"] for r in results),
-        "fp32_winner_rank_in_bf16_max": max(r["fp32_winner_rank_in_bf16"] for r in results),
-    }
+    summary: dict = {"tasks": n}
+    for name in VARIANTS[1:]:
+        rows = [r[name] for r in results]
+        summary[name] = {
+            "first_action_rel_diff_median": statistics.median(r["first_action_rel_diff"] for r in rows),
+            "first_action_rel_diff_max": max(r["first_action_rel_diff"] for r in rows),
+        }
+        if "same_top" in rows[0]:
+            summary[name] |= {
+                "same_top": sum(r["same_top"] for r in rows),
+                "fp32_winner_rank_median": statistics.median(r["fp32_winner_rank"] for r in rows),
+                "fp32_winner_rank_max": max(r["fp32_winner_rank"] for r in rows),
+            }
     print(json.dumps(summary, indent=1))
     if args.out:
         write_text_atomic(args.out, json.dumps({"summary": summary, "per_task": results}, indent=1))

@@ -80,3 +80,17 @@ def test_collect_is_resumable_and_verified(tmp_path):
     assert len(Dataset(out).load()) == 2
     with pytest.raises(DataError, match="collected with other settings"):
         collect("scene-drawer", 2, out, seed=1, noise=0.1, workers=1, max_steps=60)
+    with pytest.raises(DataError, match="collected with other settings"):  # another frame size is another dataset
+        collect("scene-drawer", 2, out, seed=0, noise=0.1, workers=1, max_steps=60, image_size=128)
+
+
+@pytest.mark.slow
+def test_collect_stores_the_frame_size_asked_for(tmp_path):
+    collect("scene-drawer", 1, tmp_path / "d", seed=0, noise=0.1, workers=1, max_steps=20, image_size=128)
+    assert Dataset(tmp_path / "d").load()[0].frames.shape[1:] == (128, 128, 3)
+    assert json.loads((tmp_path / "d" / "manifest.json").read_text())["image_size"] == 128
+
+
+def test_a_frame_size_outside_the_render_is_refused(tmp_path):
+    with pytest.raises(ValueError, match=r"image size 300: allowed 16\.\.224"):
+        collect("scene-drawer", 1, tmp_path / "d", image_size=300)

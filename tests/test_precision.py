@@ -68,3 +68,13 @@ def test_a_session_records_and_applies_the_resolved_precision(tmp_path, monkeypa
     # the gate's identity check keeps the two apart
     differ = gate.mismatches({"numerics": session.numerics}, {"numerics": asked.numerics})
     assert any("numerics" in d and "bf16" in d for d in differ)
+
+
+def test_preflight_refuses_bf16_for_a_model_without_it(monkeypatch):
+    from pytest_wmrobust import preflight, wm
+
+    monkeypatch.setattr(wm, "load_model", lambda *args: Fp32Only())
+    settings = RunSettings(wm="mine.mod:factory", suite=None, seed=0, precision="bf16")
+    with pytest.raises(preflight.PreflightError, match="model 'mine' has no compute_in"):
+        preflight.models(settings)
+    assert preflight.models(RunSettings(wm="mine.mod:factory", suite=None, seed=0)) == {"mine.mod:factory": "fp32"}

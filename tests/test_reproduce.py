@@ -1,7 +1,8 @@
 """A committed report reproduces on this install: two of its tasks, rerun at its own settings, agree to 1e-6.
 
 CI runs this on a fresh machine with ``requirements.lock``: if an upstream release or a code change moved a
-committed number, this fails and names the number.
+committed number, this fails and names the number. The rerun uses the report's precision; a bf16 report is
+reproduced on a CPU of its kind (bf16 kernels without AMX may sum in another order).
 """
 
 import json
@@ -35,7 +36,8 @@ def differences(old, new, where=""):
 
 def test_the_committed_example_report_reproduces(pytester, run_follows_report):
     committed = json.loads(REPORT.read_text())
-    assert committed["numerics"] == stack.numerics("cpu", "fp32"), "this install is not the stack of requirements.lock"
+    precision = committed["numerics"]["precision"]
+    assert committed["numerics"] == stack.numerics("cpu", precision), "this install is not the stack of requirements.lock"
     result = pytester.runpytest_subprocess(
         "-p",
         "no:cacheprovider",
@@ -43,6 +45,7 @@ def test_the_committed_example_report_reproduces(pytester, run_follows_report):
         "--suite=sensing",
         f"--wm-profile={committed['profile']}",
         f"--wm-seed={committed['seed']}",
+        f"--wm-precision={precision}",
         f"--wm-tasks={','.join(map(str, TASKS))}",
         f"--wm-conditions={','.join(CONDITIONS)}",
         "--wm-report=out",

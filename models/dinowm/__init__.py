@@ -1,7 +1,7 @@
 """DINO-WM: frozen patch-token ViT encoder, frame-causal ViT predictor, patch-latent MSE cost.
 
 ``load(env=...)`` gives the shipped CPU-size model for that environment
-(``models/dinowm/<env>.pt``, trained here; see ``PROVENANCE.md`` beside it).
+(``models/dinowm/<env>.pt``, trained here; its provenance in ``<env>.md`` beside it).
 """
 
 from __future__ import annotations
