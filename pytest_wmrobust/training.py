@@ -2,7 +2,10 @@
 
 A run folder holds ``<stage>.pt`` per training stage (its latest resumable state, written atomically)
 and ``log.jsonl`` (one line per evaluation: step, train and validation loss).
-Killing a run and starting the same command again continues where it stopped.
+Killing a run and starting the same command again continues where it stopped,
+exactly: batches are drawn from per-step seeds and the saved state includes the
+torch random state (dropout), so a run in several parts ends with the weights of
+a run in one. :func:`fit` is the one loop every stage trains with.
 """
 
 from __future__ import annotations
@@ -10,14 +13,18 @@ from __future__ import annotations
 import io
 import json
 import time
+from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
+from torch import nn
 
 from .atomic import write_bytes_atomic
 from .data import Dataset, Episode
+from .progress import Progress
 
 
 @dataclass
@@ -110,6 +117,92 @@ class Run:
         return [r for r in map(json.loads, path.read_text().splitlines()) if r["stage"] == stage]
 
 
+def resolve_precision(asked: str) -> str:
+    """A training ``--precision``: auto is bf16 where the CPU has AMX (``precision.has_amx``), else fp32."""
+    from .precision import PRECISIONS, has_amx
+
+    if asked not in PRECISIONS:
+        raise SystemExit(f"--precision {asked!r}: allowed {', '.join(PRECISIONS)}")
+    return ("bf16" if has_amx() else "fp32") if asked == "auto" else asked
+
+
+def autocast(precision: str) -> torch.autocast | nullcontext:
+    """The autocast context of a training precision: bf16 autocast on the CPU, or nothing for fp32."""
+    return torch.autocast("cpu", dtype=torch.bfloat16) if precision == "bf16" else nullcontext()
+
+
+def fit(
+    run: Run,
+    stage: str,
+    steps: int,
+    modules: dict[str, nn.Module],
+    opt: torch.optim.Optimizer,
+    loss_at: Callable[[int], torch.Tensor],
+    evaluate: Callable[[], dict[str, float]],
+    *,
+    lr: float,
+    warmup: int,
+    precision: str = "fp32",
+    clip: float | None = None,
+    extra: dict | None = None,
+    every: int = 250,
+    label: str = "",
+) -> dict:
+    """Train ``modules`` with ``opt`` on ``loss_at(step)`` up to ``steps``, resuming from ``run``'s state of ``stage``.
+
+    Each step: warm-up-cosine learning rate, the loss under ``precision`` ("fp32" or "bf16" autocast), backward,
+    optional gradient clipping, an optimiser step. Every ``every`` steps and at the end: ``evaluate()`` (modules in
+    eval mode, no gradients, fp32) into the log, and the state saved atomically: the modules' and optimiser's
+    states, step, torch random state, the parts and wall seconds so far, ``extra``. Returns the saved state.
+    """
+    state = run.load(stage) or {}
+    if state and state.get("precision", precision) != precision:
+        raise SystemExit(
+            f"{run.root}: stage {stage} trained in {state['precision']} so far; resume it in {state['precision']} "
+            "(--precision), or start another run folder"
+        )
+    if state:
+        for name, module in modules.items():
+            module.load_state_dict(state[name])
+        opt.load_state_dict(state["opt"])
+        torch.set_rng_state(state["rng"])
+    step, seconds, parts = state.get("step", 0), state.get("seconds", 0.0), state.get("parts", 0) + 1
+    params = [p for m in modules.values() for p in m.parameters() if p.requires_grad]
+    start = time.perf_counter()
+    with Progress(steps, "steps", label or stage, done=step) as bar:
+        while step < steps:
+            set_lr(opt, warmup_cosine(lr, step, steps, warmup))
+            for module in modules.values():
+                module.train()
+            with autocast(precision):
+                loss = loss_at(step)
+            opt.zero_grad()
+            loss.backward()
+            if clip is not None:
+                torch.nn.utils.clip_grad_norm_(params, clip)
+            opt.step()
+            step += 1
+            if step % every == 0 or step == steps:
+                for module in modules.values():
+                    module.eval()
+                with torch.no_grad():
+                    values = evaluate()
+                run.log(stage, step=step, train_loss=loss.item(), **values)
+                state = {
+                    **{name: module.state_dict() for name, module in modules.items()},
+                    "opt": opt.state_dict(),
+                    "step": step,
+                    "rng": torch.get_rng_state(),
+                    "parts": parts,
+                    "seconds": seconds + time.perf_counter() - start,
+                    "precision": precision,
+                    **(extra or {}),
+                }
+                run.save(stage, state)
+            bar.update(1, extra=f"loss {loss.item():.4f}")
+    return state
+
+
 def git_commit() -> str:
     """The repository's HEAD commit (``unknown`` outside a checkout), for provenance."""
     import subprocess
@@ -124,7 +217,7 @@ def provenance(data: Dataset, train_commands: list[str], evaluation: Path | None
         "data": {k: data.manifest[k] for k in ("env", "seed", "noise", "max_steps", "image_size")},
         "data_episodes": len(data.names),
         "data_command": f"python -m pytest_wmrobust.data collect --env {data.env} --episodes {len(data.names)} "
-        f"--seed {data.manifest['seed']} --noise {data.manifest['noise']}",
+        f"--seed {data.manifest['seed']} --noise {data.manifest['noise']} --image-size {data.manifest['image_size']}",
         "train_commands": train_commands,
         "commit": git_commit(),
         **facts,

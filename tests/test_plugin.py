@@ -56,7 +56,10 @@ def test_inert_without_wm(pytester):
             ["--wm=dinowm", "--wm-fuzz-profile=slow"],
             "*--wm-fuzz-profile: unknown fuzz profile 'slow'; allowed: quick, thorough*",
         ),
-        (["--wm=dinowm", "--wm-precision=fp16"], "*--wm-precision: unknown precision 'fp16'; allowed: auto, fp32, bf16*"),
+        (
+            ["--wm=dinowm", "--wm-precision=fp16"],
+            "*--wm-precision: unknown precision 'fp16'; allowed: auto, fp32, bf16*",
+        ),
     ],
 )
 def test_bad_values_are_usage_errors(pytester, args, message):

@@ -37,7 +37,8 @@ def differences(old, new, where=""):
 def test_the_committed_example_report_reproduces(pytester, run_follows_report):
     committed = json.loads(REPORT.read_text())
     precision = committed["numerics"]["precision"]
-    assert committed["numerics"] == stack.numerics("cpu", precision), "this install is not the stack of requirements.lock"
+    stack_now = stack.numerics("cpu", precision)
+    assert committed["numerics"] == stack_now, "this install is not the stack of requirements.lock"
     result = pytester.runpytest_subprocess(
         "-p",
         "no:cacheprovider",

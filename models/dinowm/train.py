@@ -24,8 +24,7 @@ import torch
 import torch.nn.functional as F
 
 from pytest_wmrobust.data import Dataset, Episode
-from pytest_wmrobust.progress import Progress
-from pytest_wmrobust.training import Run, Windows, normalisation, provenance, set_lr, warmup_cosine, write_provenance
+from pytest_wmrobust.training import Run, Windows, fit, normalisation, provenance, resolve_precision, write_provenance
 
 from ..pixels import to_images
 from .architecture import DINOV2_VITS14, DinoWMConfig, MAEDecoder, PatchEncoder, mae_loss
@@ -36,51 +35,36 @@ if TYPE_CHECKING:
     from .dinov2 import DinoV2Encoder
 
 
-def train_encoder(data: Dataset, run: Run, cfg: DinoWMConfig, steps: int, batch: int, lr: float) -> None:
+def train_encoder(
+    data: Dataset, run: Run, cfg: DinoWMConfig, steps: int, batch: int, lr: float, precision: str
+) -> None:
     train_names, val_names = data.split()
     train = np.concatenate([ep.frames for ep in data.load(train_names)])
-    val = np.concatenate([ep.frames for ep in data.load(val_names)])[::7][:512]
+    val = to_images(np.concatenate([ep.frames for ep in data.load(val_names)])[::7][:512], cfg.image_size)
     encoder, decoder = PatchEncoder(cfg), MAEDecoder(cfg)
-    params = [*encoder.parameters(), *decoder.parameters()]
-    opt = torch.optim.AdamW(params, lr=lr, weight_decay=0.05)
-    state = run.load("encoder")
-    step = 0
-    if state:
-        encoder.load_state_dict(state["encoder"])
-        decoder.load_state_dict(state["decoder"])
-        opt.load_state_dict(state["opt"])
-        step = state["step"]
-    with Progress(steps, "steps", "encoder (MAE)", done=step) as bar:
-        while step < steps:
-            rng = np.random.default_rng([1, step])
-            images = to_images(train[rng.integers(0, len(train), batch)], cfg.image_size)
-            set_lr(opt, warmup_cosine(lr, step, steps, warmup=200))
-            encoder.train(), decoder.train()
-            loss = mae_loss(encoder, decoder, images, 0.5, torch.Generator().manual_seed(step))
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            step += 1
-            if step % 250 == 0 or step == steps:
-                encoder.eval(), decoder.eval()
-                with torch.no_grad():
-                    v = float(
-                        mae_loss(
-                            encoder, decoder, to_images(val, cfg.image_size), 0.5, torch.Generator().manual_seed(0)
-                        )
-                    )
-                run.log("encoder", step=step, train_loss=loss.item(), val_loss=v)
-                run.save(
-                    "encoder",
-                    {
-                        "encoder": encoder.state_dict(),
-                        "decoder": decoder.state_dict(),
-                        "opt": opt.state_dict(),
-                        "step": step,
-                        "config": cfg.to_dict(),
-                    },
-                )
-            bar.update(1, extra=f"loss {loss.item():.4f}")
+    opt = torch.optim.AdamW([*encoder.parameters(), *decoder.parameters()], lr=lr, weight_decay=0.05)
+
+    def loss_at(step: int) -> torch.Tensor:
+        images = to_images(train[np.random.default_rng([1, step]).integers(0, len(train), batch)], cfg.image_size)
+        return mae_loss(encoder, decoder, images, 0.5, torch.Generator().manual_seed(step))
+
+    def evaluate() -> dict[str, float]:
+        return {"val_loss": float(mae_loss(encoder, decoder, val, 0.5, torch.Generator().manual_seed(0)))}
+
+    fit(
+        run,
+        "encoder",
+        steps,
+        {"encoder": encoder, "decoder": decoder},
+        opt,
+        loss_at,
+        evaluate,
+        lr=lr,
+        warmup=200,
+        precision=precision,
+        extra={"config": cfg.to_dict()},
+        label="encoder (MAE)",
+    )
 
 
 def import_dinov2(run: Run, path: Path, cfg: DinoWMConfig) -> None:
@@ -138,7 +122,7 @@ def predictor_loss(
 
 
 def train_predictor(
-    data: Dataset, run: Run, cfg: DinoWMConfig, steps: int, batch: int, lr: float, rollout: int
+    data: Dataset, run: Run, cfg: DinoWMConfig, steps: int, batch: int, lr: float, rollout: int, precision: str
 ) -> None:
     enc_state = run.load("encoder")
     if enc_state is None:
@@ -156,43 +140,27 @@ def train_predictor(
     )
     val_batch = val.batch(np.random.default_rng(0), 512)
     opt = torch.optim.AdamW(model.predictor.parameters(), lr=lr, weight_decay=0.01)
-    state = run.load("predictor")
-    step = 0
-    if state:
-        model.predictor.load_state_dict(state["predictor"])
-        opt.load_state_dict(state["opt"])
-        step = state["step"]
-    with Progress(steps, "steps", "predictor", done=step) as bar:
-        while step < steps:
-            set_lr(opt, warmup_cosine(lr, step, steps, warmup=300))
-            model.predictor.train()
-            loss = predictor_loss(model, *train.batch(np.random.default_rng([2, step]), batch), rollout)
-            opt.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.predictor.parameters(), 1.0)
-            opt.step()
-            step += 1
-            if step % 250 == 0 or step == steps:
-                model.predictor.eval()
-                with torch.no_grad():
-                    v = float(predictor_loss(model, *val_batch, rollout))
-                    tok, pro, _ = val_batch
-                    h = cfg.history
-                    copy = float(
-                        F.mse_loss(tok[:, h - 1], tok[:, h]) + cfg.alpha * F.mse_loss(pro[:, h - 1], pro[:, h])
-                    )
-                run.log("predictor", step=step, train_loss=loss.item(), val_loss=v, copy_last_baseline=copy)
-                run.save(
-                    "predictor",
-                    {
-                        "predictor": model.predictor.state_dict(),
-                        "opt": opt.state_dict(),
-                        "step": step,
-                        "rollout": rollout,
-                        "norms": {key: torch.as_tensor(v) for key, v in norms.items()},
-                    },
-                )
-            bar.update(1, extra=f"loss {loss.item():.4f}")
+    h = cfg.history
+
+    def evaluate() -> dict[str, float]:
+        tok, pro, _ = val_batch
+        copy = F.mse_loss(tok[:, h - 1], tok[:, h]) + cfg.alpha * F.mse_loss(pro[:, h - 1], pro[:, h])
+        return {"val_loss": float(predictor_loss(model, *val_batch, rollout)), "copy_last_baseline": float(copy)}
+
+    fit(
+        run,
+        "predictor",
+        steps,
+        {"predictor": model.predictor},
+        opt,
+        lambda step: predictor_loss(model, *train.batch(np.random.default_rng([2, step]), batch), rollout),
+        evaluate,
+        lr=lr,
+        warmup=300,
+        precision=precision,
+        clip=1.0,
+        extra={"rollout": rollout, "norms": {key: torch.as_tensor(v) for key, v in norms.items()}},
+    )
 
 
 def export(data: Dataset, run: Run, cfg: DinoWMConfig, out: Path, argv: list[str], evaluation: Path | None) -> None:
@@ -206,9 +174,10 @@ def export(data: Dataset, run: Run, cfg: DinoWMConfig, out: Path, argv: list[str
         data,
         [
             f"python -m pytest_wmrobust.models.dinowm.train encoder --data {data.root} --run {run.root} "
-            f"--steps {enc['step']}",
+            f"--steps {enc['step']} --image-size {cfg.image_size} --patch {cfg.patch} "
+            f"--precision {enc.get('precision', 'fp32')}",
             f"python -m pytest_wmrobust.models.dinowm.train predictor --data {data.root} --run {run.root} "
-            f"--steps {pred['step']} --rollout {pred.get('rollout', 3)}",
+            f"--steps {pred['step']} --rollout {pred.get('rollout', 3)} --precision {pred.get('precision', 'fp32')}",
             "python -m pytest_wmrobust.models.dinowm.train " + " ".join(argv),
         ],
         evaluation,
@@ -217,6 +186,10 @@ def export(data: Dataset, run: Run, cfg: DinoWMConfig, out: Path, argv: list[str
         encoder_val_loss=run.history("encoder")[-1]["val_loss"],
         predictor_val_loss=run.history("predictor")[-1]["val_loss"],
         predictor_copy_last_baseline=run.history("predictor")[-1]["copy_last_baseline"],
+        training={
+            stage: {k: s.get(k) for k in ("precision", "parts", "seconds")}
+            for stage, s in (("encoder", enc), ("predictor", pred))
+        },
     )
     save_checkpoint(model, out, record)
     write_provenance(out, record)
@@ -245,25 +218,31 @@ def main(argv: list[str] | None = None) -> None:
         help="encoder: use this DINOv2 ViT-S/14 state dict (torch hub key names) instead of training one",
     )
     parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument(
+        "--precision", default="auto", help="auto (bf16 autocast where the CPU has AMX, else fp32), fp32 or bf16"
+    )
+    parser.add_argument("--image-size", type=int, default=None, help="encoder: input size (default: the data's)")
+    parser.add_argument("--patch", type=int, default=None, help="encoder: patch size (default: a quarter of the input)")
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
+    precision = resolve_precision(args.precision)
     data, run = Dataset(args.data), Run(args.run)
     proprio_dim = int(data.load(data.names[:1])[0].proprio.shape[1])
     if args.stage == "encoder":
         if args.dinov2 is not None:
             import_dinov2(run, args.dinov2, DinoWMConfig(**DINOV2_VITS14, proprio_dim=proprio_dim))
         else:
-            train_encoder(
-                data, run, DinoWMConfig(proprio_dim=proprio_dim), args.steps or 4000, args.batch, args.lr or 1e-3
-            )
+            size = args.image_size or int(data.manifest["image_size"])
+            cfg = DinoWMConfig(image_size=size, patch=args.patch or size // 4, proprio_dim=proprio_dim)
+            train_encoder(data, run, cfg, args.steps or 4000, args.batch, args.lr or 1e-3, precision)
         return
     encoder_state = run.load("encoder")
     if encoder_state is None:
         raise SystemExit(f"{run.root}: train (or import with --dinov2) the encoder first (no encoder.pt)")
     cfg = DinoWMConfig(**encoder_state["config"])  # the encoder fixes the shapes the predictor is built for
     if args.stage == "predictor":
-        train_predictor(data, run, cfg, args.steps or 12000, args.batch, args.lr or 5e-4, args.rollout)
+        train_predictor(data, run, cfg, args.steps or 12000, args.batch, args.lr or 5e-4, args.rollout, precision)
     else:
         if args.out is None:
             parser.error("export needs --out")

@@ -149,8 +149,14 @@ def sigreg(z: torch.Tensor, directions: int, generator: torch.Generator | None =
 
     The statistic is N times the Gaussian-weighted squared distance between the projections' empirical
     characteristic function and the standard normal's, integrated over t in [-3, 3] (symmetric, so 2x [0, 3]).
-    It is zero in expectation for N(0, I) embeddings and grows with any departure, collapse included.
+    It is zero in expectation for N(0, I) embeddings and grows with any departure, collapse included. Computed in
+    fp32 under any autocast: characteristic functions of bf16 projections are too coarse to train on.
     """
+    with torch.autocast(z.device.type, enabled=False):
+        return _sigreg(z.float(), directions, generator, knots)
+
+
+def _sigreg(z: torch.Tensor, directions: int, generator: torch.Generator | None, knots: int) -> torch.Tensor:
     n, d = z.shape
     a = torch.randn(d, directions, generator=generator).to(z)
     projections = z @ (a / a.norm(dim=0, keepdim=True))  # (N, M)

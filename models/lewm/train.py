@@ -21,8 +21,7 @@ import torch
 import torch.nn.functional as F
 
 from pytest_wmrobust.data import Dataset
-from pytest_wmrobust.progress import Progress
-from pytest_wmrobust.training import Run, Windows, normalisation, provenance, set_lr, warmup_cosine, write_provenance
+from pytest_wmrobust.training import Run, Windows, fit, normalisation, provenance, resolve_precision, write_provenance
 
 from .architecture import LeWMConfig, sigreg
 from .checkpoint import save_checkpoint
@@ -47,61 +46,47 @@ def losses(
     return out
 
 
-def fit(data: Dataset, run: Run, cfg: LeWMConfig, steps: int, batch: int, lr: float, rollout: int) -> None:
+def train(
+    data: Dataset, run: Run, cfg: LeWMConfig, steps: int, batch: int, lr: float, rollout: int, precision: str
+) -> None:
     train_names, val_names = data.split()
     train_eps, val_eps = data.load(train_names), data.load(val_names)
     norms = normalisation(train_eps, cfg.frameskip)
     norms = {k: norms[k] for k in LeWM.NORMS}
     k = cfg.history + max(1, rollout)
-    train, val = Windows(train_eps, k, cfg.frameskip), Windows(val_eps, k, cfg.frameskip)
+    windows, val = Windows(train_eps, k, cfg.frameskip), Windows(val_eps, k, cfg.frameskip)
     model = LeWM(cfg, norms)
     mean, std = model.action_mean, model.action_std
     _, val_frames, _, val_blocks = val.batch(np.random.default_rng(0), 256)
     val_actions = (torch.from_numpy(val_blocks) - mean) / std
     opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=lr, weight_decay=0.05)
-    state = run.load("fit")
-    step = 0
-    if state:
-        model.load_state_dict(state["model"])
-        opt.load_state_dict(state["opt"])
-        step = state["step"]
-    with Progress(steps, "steps", "lewm (end to end)", done=step) as bar:
-        while step < steps:
-            set_lr(opt, warmup_cosine(lr, step, steps, warmup=300))
-            model.train()
-            _, frames, _, actions = train.batch(np.random.default_rng([3, step]), batch)
-            terms = losses(
-                model, frames, (torch.from_numpy(actions) - mean) / std, rollout, torch.Generator().manual_seed(step)
-            )
-            opt.zero_grad()
-            terms["total"].backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-            opt.step()
-            step += 1
-            if step % 250 == 0 or step == steps:
-                model.eval()
-                with torch.no_grad():
-                    v = losses(model, val_frames, val_actions, rollout, torch.Generator().manual_seed(0))
-                    emb = model.embed(val_frames)
-                    copy = float(F.mse_loss(emb[:, cfg.history - 1], emb[:, cfg.history]))
-                run.log(
-                    "fit",
-                    step=step,
-                    train_loss=terms["total"].item(),
-                    **{f"val_{name}": float(t) for name, t in v.items()},
-                    copy_last_baseline=copy,
-                )
-                run.save(
-                    "fit",
-                    {
-                        "model": model.state_dict(),
-                        "opt": opt.state_dict(),
-                        "step": step,
-                        "rollout": rollout,
-                        "config": cfg.to_dict(),
-                    },
-                )
-            bar.update(1, extra=f"loss {terms['total'].item():.4f}")
+
+    def loss_at(step: int) -> torch.Tensor:
+        _, frames, _, actions = windows.batch(np.random.default_rng([3, step]), batch)
+        actions_n = (torch.from_numpy(actions) - mean) / std
+        return losses(model, frames, actions_n, rollout, torch.Generator().manual_seed(step))["total"]
+
+    def evaluate() -> dict[str, float]:
+        v = losses(model, val_frames, val_actions, rollout, torch.Generator().manual_seed(0))
+        emb = model.embed(val_frames)
+        copy = float(F.mse_loss(emb[:, cfg.history - 1], emb[:, cfg.history]))
+        return {**{f"val_{name}": float(t) for name, t in v.items()}, "copy_last_baseline": copy}
+
+    fit(
+        run,
+        "fit",
+        steps,
+        {"model": model},
+        opt,
+        loss_at,
+        evaluate,
+        lr=lr,
+        warmup=300,
+        precision=precision,
+        clip=1.0,
+        extra={"rollout": rollout, "config": cfg.to_dict()},
+        label="lewm (end to end)",
+    )
 
 
 def export(data: Dataset, run: Run, cfg: LeWMConfig, out: Path, argv: list[str], evaluation: Path | None) -> None:
@@ -115,7 +100,8 @@ def export(data: Dataset, run: Run, cfg: LeWMConfig, out: Path, argv: list[str],
         data,
         [
             f"python -m pytest_wmrobust.models.lewm.train fit --data {data.root} --run {run.root} "
-            f"--steps {state['step']} --rollout {state['rollout']}",
+            f"--steps {state['step']} --rollout {state['rollout']} --image-size {model.cfg.image_size} "
+            f"--patch {model.cfg.patch} --precision {state.get('precision', 'fp32')}",
             "python -m pytest_wmrobust.models.lewm.train " + " ".join(argv),
         ],
         evaluation,
@@ -124,6 +110,7 @@ def export(data: Dataset, run: Run, cfg: LeWMConfig, out: Path, argv: list[str],
         val_sigreg=last["val_sigreg"],
         val_open_loop_loss=last.get("val_open_loop"),
         copy_last_baseline=last["copy_last_baseline"],
+        training={"fit": {k: state.get(k) for k in ("precision", "parts", "seconds")}},
     )
     save_checkpoint(model, out, record)
     write_provenance(out, record)
@@ -144,12 +131,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, help="export: checkpoint file to write")
     parser.add_argument("--eval", type=Path, default=None, help="export: clean-success JSON from closed_loop --out")
     parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument(
+        "--precision", default="auto", help="auto (bf16 autocast where the CPU has AMX, else fp32), fp32 or bf16"
+    )
+    parser.add_argument("--image-size", type=int, default=None, help="input size (default: the data's)")
+    parser.add_argument("--patch", type=int, default=None, help="patch size (default: a quarter of the input)")
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
     data, run = Dataset(args.data), Run(args.run)
     if args.stage == "fit":
-        fit(data, run, LeWMConfig(), args.steps, args.batch, args.lr, args.rollout)
+        size = args.image_size or int(data.manifest["image_size"])
+        cfg = LeWMConfig(image_size=size, patch=args.patch or size // 4)
+        train(data, run, cfg, args.steps, args.batch, args.lr, args.rollout, resolve_precision(args.precision))
     else:
         if args.out is None:
             parser.error("export needs --out")
