@@ -36,6 +36,7 @@ if TYPE_CHECKING:  # the envs import mujoco
 FORMAT_VERSION = 1
 IMAGE_SIZE = 64  # the default input size: the shipped models'
 FIELDS = ("frames", "actions", "proprio", "object")
+SETTING_DEFAULTS = {"hold": 0}  # collection settings added after datasets were made without them
 
 
 class DataError(ValueError):
@@ -132,15 +133,26 @@ def run_motion(env: ManipEnv, rng: np.random.Generator, noise: float, max_steps:
         yield driver.act()
 
 
-def oracle_actions(env: ManipEnv, rng: np.random.Generator, noise: float, max_steps: int) -> Iterator[np.ndarray]:
-    """Two oracle motions from the env's current episode (drawer: there and back; cube: two moves).
+def oracle_actions(
+    env: ManipEnv, rng: np.random.Generator, noise: float, max_steps: int, hold: int = 0
+) -> Iterator[np.ndarray]:
+    """Two oracle motions from the env's current episode (drawer: there and back; cube: two moves), each followed
+    by 0..``hold`` steps of holding still (no motion, the gripper as it was): what a planner whose horizon outlasts
+    the motion must predict, and the oracle data alone never shows.
 
     The caller steps the env with each yielded action; ``max_steps`` bounds both motions together.
     """
     for motion in range(2):
         if motion:
             env.set_target(next_target(env, rng))
-        yield from run_motion(env, rng, noise, max_steps // 2)
+        last = None
+        for last in run_motion(env, rng, noise, max_steps // 2):
+            yield last
+        if hold:
+            still = np.zeros(5, np.float32)
+            still[4] = 0.0 if last is None else last[4]
+            for _ in range(int(rng.integers(0, hold + 1))):
+                yield still.copy()
 
 
 def next_target(env: ManipEnv, rng: np.random.Generator) -> np.ndarray:
@@ -156,11 +168,11 @@ def next_target(env: ManipEnv, rng: np.random.Generator) -> np.ndarray:
     return np.array([xy[0], xy[1], env.object_position()[2]])
 
 
-def _collect_one(args: tuple[str, int, int, float, int, int]) -> tuple[str, bytes, int, float]:
+def _collect_one(args: tuple[str, int, int, float, int, int, int]) -> tuple[str, bytes, int, float]:
     """Worker: one episode of two oracle motions (drawer: open then close or the reverse; cube: two moves)."""
     import cv2
 
-    env_name, seed, index, noise, max_steps, size = args
+    env_name, seed, index, noise, max_steps, size, hold = args
     start = time.perf_counter()
     env = _worker_env(env_name)
     rng = np.random.default_rng(stable_seed(seed, env_name, index))
@@ -173,7 +185,7 @@ def _collect_one(args: tuple[str, int, int, float, int, int]) -> tuple[str, byte
         objects.append(env.object_position())
 
     record(frame)
-    for action in oracle_actions(env, rng, noise, max_steps):
+    for action in oracle_actions(env, rng, noise, max_steps, hold):
         record(env.step(action))
         actions.append(action)
     ep = Episode(
@@ -205,6 +217,7 @@ def collect(
     workers: int | None = None,
     max_steps: int = 300,
     image_size: int = IMAGE_SIZE,
+    hold: int = 0,
 ) -> Path:
     """Collect ``episodes`` noisy oracle episodes into ``out`` (resumable; parallel over processes)."""
     import multiprocessing as mp
@@ -213,14 +226,20 @@ def collect(
     manifest_path = out / "manifest.json"
     if not 16 <= image_size <= 224:
         raise ValueError(f"image size {image_size!r}: allowed 16..224 (frames are rendered at 224 px, then resized)")
-    settings = {"env": env, "seed": seed, "noise": noise, "max_steps": max_steps, "image_size": image_size}
+    settings = {
+        "env": env,
+        "seed": seed,
+        "noise": noise,
+        "max_steps": max_steps,
+        "image_size": image_size,
+        "hold": hold,
+    }
     manifest: dict[str, Any] = {"format_version": FORMAT_VERSION, **settings, "episodes": {}}
     if manifest_path.exists():
         old = json.loads(manifest_path.read_text())
-        if {k: old.get(k) for k in settings} != settings:
-            raise DataError(
-                f"{out}: collected with other settings { ({k: old.get(k) for k in settings}) }; use another folder"
-            )
+        before = {k: old.get(k, SETTING_DEFAULTS.get(k)) for k in settings}
+        if before != settings:
+            raise DataError(f"{out}: collected with other settings {before}; use another folder")
         manifest = old
     done = {
         n
@@ -242,7 +261,7 @@ def collect(
     start = time.perf_counter()
     ctx = mp.get_context("spawn")
     with Progress(episodes, "episodes", f"collect {env}", done=len(done)) as bar, ctx.Pool(workers) as pool:
-        jobs = [(env, seed, i, noise, max_steps, image_size) for i in todo]
+        jobs = [(env, seed, i, noise, max_steps, image_size, hold) for i in todo]
         fresh = 0
         for name, data, frames, _ in pool.imap_unordered(_collect_one, jobs):
             write_bytes_atomic(out / name, data)
@@ -269,12 +288,21 @@ def main(argv: list[str] | None = None) -> None:
     c.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     c.add_argument("--max-steps", type=int, default=300)
     c.add_argument("--image-size", type=int, default=IMAGE_SIZE, help=f"frame size stored (default {IMAGE_SIZE})")
+    c.add_argument("--hold", type=int, default=0, help="after each motion hold still for 0..N steps (default 0)")
     v = sub.add_parser("verify", help="check every episode of a dataset against its manifest")
     v.add_argument("root", type=Path)
     args = parser.parse_args(argv)
     if args.command == "collect":
         collect(
-            args.env, args.episodes, args.out, args.seed, args.noise, args.workers, args.max_steps, args.image_size
+            args.env,
+            args.episodes,
+            args.out,
+            args.seed,
+            args.noise,
+            args.workers,
+            args.max_steps,
+            args.image_size,
+            args.hold,
         )
     else:
         ds = Dataset(args.root)

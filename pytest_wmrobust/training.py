@@ -23,7 +23,7 @@ import torch
 from torch import nn
 
 from .atomic import write_bytes_atomic
-from .data import Dataset, Episode
+from .data import SETTING_DEFAULTS, Dataset, Episode
 from .progress import Progress
 
 
@@ -115,6 +115,9 @@ class Run:
         if not path.exists():
             return []
         return [r for r in map(json.loads, path.read_text().splitlines()) if r["stage"] == stage]
+
+
+DATA_SETTINGS = ("env", "seed", "noise", "max_steps", "image_size", "hold")
 
 
 def resolve_precision(asked: str) -> str:
@@ -214,10 +217,11 @@ def git_commit() -> str:
 def provenance(data: Dataset, train_commands: list[str], evaluation: Path | None, **facts: object) -> dict:
     """What produced a checkpoint: data and its command, training commands, commit, losses, clean success."""
     record = {
-        "data": {k: data.manifest[k] for k in ("env", "seed", "noise", "max_steps", "image_size")},
+        "data": {k: data.manifest.get(k, SETTING_DEFAULTS.get(k)) for k in DATA_SETTINGS},
         "data_episodes": len(data.names),
         "data_command": f"python -m pytest_wmrobust.data collect --env {data.env} --episodes {len(data.names)} "
-        f"--seed {data.manifest['seed']} --noise {data.manifest['noise']} --image-size {data.manifest['image_size']}",
+        f"--seed {data.manifest['seed']} --noise {data.manifest['noise']} --image-size {data.manifest['image_size']} "
+        f"--hold {data.manifest.get('hold', 0)}",
         "train_commands": train_commands,
         "commit": git_commit(),
         **facts,

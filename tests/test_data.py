@@ -85,10 +85,16 @@ def test_collect_is_resumable_and_verified(tmp_path):
 
 
 @pytest.mark.slow
-def test_collect_stores_the_frame_size_asked_for(tmp_path):
-    collect("scene-drawer", 1, tmp_path / "d", seed=0, noise=0.1, workers=1, max_steps=20, image_size=128)
-    assert Dataset(tmp_path / "d").load()[0].frames.shape[1:] == (128, 128, 3)
-    assert json.loads((tmp_path / "d" / "manifest.json").read_text())["image_size"] == 128
+def test_collect_stores_the_frame_size_and_holds_asked_for(tmp_path):
+    collect("scene-drawer", 2, tmp_path / "d", seed=0, noise=0.1, workers=1, max_steps=40, image_size=128, hold=8)
+    episodes = Dataset(tmp_path / "d").load()
+    assert episodes[0].frames.shape[1:] == (128, 128, 3)
+    manifest = json.loads((tmp_path / "d" / "manifest.json").read_text())
+    assert (manifest["image_size"], manifest["hold"]) == (128, 8)
+    still = [a for ep in episodes for a in ep.actions if not a[:4].any()]  # held: no motion at all
+    assert still  # noisy oracle actions are never exactly still: these are the holds
+    plain = collect("scene-drawer", 2, tmp_path / "p", seed=0, noise=0.1, workers=1, max_steps=40, image_size=128)
+    assert not [a for ep in Dataset(plain).load() for a in ep.actions if not a[:4].any()]
 
 
 def test_a_frame_size_outside_the_render_is_refused(tmp_path):
