@@ -79,6 +79,30 @@ def read_blob(path: Path, device: str = "cpu") -> Any:
         raise CheckpointError(f"{path}: not a readable torch checkpoint ({type(err).__name__}: {err})") from None
 
 
+def check_container(path: Path, saver: str) -> None:
+    """Refuse, before a byte is unpickled, every checkpoint container whose pickles bypass the restricted unpickler.
+
+    Only torch's zip format hands its one pickle (``data.pkl``) to ``pickle_module``. Its legacy (non-zip) format
+    unpickles header and storage records with a reader of its own, and a TorchScript archive (``code/``,
+    ``constants.pkl``) goes to ``torch.jit.load``, whose ``__setstate__`` methods run at load. ``saver`` says what
+    wrote the expected file, for the message.
+    """
+    import zipfile
+
+    if not zipfile.is_zipfile(path):
+        raise CheckpointError(
+            f"{path}: refused: not torch's zip checkpoint format (a legacy torch file or a raw pickle "
+            f"would be unpickled outside the restricted reader); {saver} writes the zip format"
+        )
+    with zipfile.ZipFile(path) as archive:
+        names = archive.namelist()
+    if any("/code/" in f"/{n}" or n.endswith("constants.pkl") for n in names):
+        raise CheckpointError(f"{path}: refused: a TorchScript archive (its code runs when it loads); {saver} is not")
+    pickles = [n for n in names if n.endswith(".pkl")]
+    if [n.split("/")[-1] for n in pickles] != ["data.pkl"]:
+        raise CheckpointError(f"{path}: refused: a torch checkpoint holds one pickle, data.pkl; found {pickles}")
+
+
 def check_state_dict(path: Path, model: nn.Module, found: dict[str, torch.Tensor], skip: tuple[str, ...] = ()) -> None:
     """``CheckpointError`` listing missing, unexpected and mis-shaped weights of ``found`` against ``model``."""
     expected = {k: tuple(v.shape) for k, v in model.state_dict().items() if k not in skip}

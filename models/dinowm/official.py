@@ -34,6 +34,7 @@ from torch import nn
 from pytest_wmrobust.wm import CheckpointError, file_digest
 
 from ..actions import NormalisedActions
+from ..checkpoint import check_container
 from ..pixels import check_frames, dinowm_images
 from ..rollout import slide
 from .dinov2 import DinoV2Config, DinoV2Encoder, load_dinov2
@@ -288,31 +289,6 @@ class OfficialDinoWM(NormalisedActions, nn.Module):
         return sq[..., :d].mean((-1, -2)) + self.alpha * sq[..., 0, d:].mean(-1)
 
 
-def _check_container(path: Path) -> None:
-    """Refuse, before a byte is unpickled, every checkpoint container whose pickles bypass the restricted unpickler.
-
-    Only torch's zip format hands its one pickle (``data.pkl``) to ``pickle_module``. Its legacy (non-zip) format
-    unpickles header and storage records with a reader of its own, and a TorchScript archive (``code/``,
-    ``constants.pkl``) goes to ``torch.jit.load``, whose ``__setstate__`` methods run at load.
-    """
-    import zipfile
-
-    if not zipfile.is_zipfile(path):
-        raise CheckpointError(
-            f"{path}: refused: not torch's zip checkpoint format (a legacy torch file or a raw pickle "
-            "is unpickled outside the restricted reader); re-save it with torch.save from torch >= 1.6"
-        )
-    with zipfile.ZipFile(path) as archive:
-        names = archive.namelist()
-    pickles = [n for n in names if n.endswith(".pkl")]
-    if any("/code/" in f"/{n}" or n.endswith("constants.pkl") for n in names):
-        raise CheckpointError(
-            f"{path}: refused: a TorchScript archive (its code runs when it loads); DINO-WM saves with torch.save"
-        )
-    if [n.split("/")[-1] for n in pickles] != ["data.pkl"]:
-        raise CheckpointError(f"{path}: refused: a torch checkpoint holds one pickle, data.pkl; found {pickles}")
-
-
 def _shapes(
     ckpt: Path, cfg: RunConfig | None, states: dict[str, dict[str, torch.Tensor]], encoder: DinoV2Encoder
 ) -> tuple[OfficialShapes | None, list[str]]:
@@ -390,7 +366,7 @@ def load_run_folder(
                 f"{folder}: an official DINO-WM run folder needs {p.relative_to(folder)}, which is missing"
             )
     cfg, problems = read_hydra(hydra)
-    _check_container(ckpt)
+    check_container(ckpt, "DINO-WM's train.py (torch.save)")
     try:
         blob = torch.load(ckpt, map_location=device, pickle_module=RestrictedPickle, weights_only=False)
     except pickle.UnpicklingError as err:

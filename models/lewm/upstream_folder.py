@@ -21,7 +21,6 @@ import hashlib
 import json
 import pickle
 import re
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +29,7 @@ import torch
 
 from pytest_wmrobust.wm import CheckpointError, file_digest
 
-from ..checkpoint import check_state_dict
+from ..checkpoint import check_container, check_state_dict
 from .upstream import ENV_ACTION_DIM, MLPShape, UpstreamLeWM, UpstreamShapes
 
 NORMS_FILE = "wmrobust-norms.json"
@@ -326,18 +325,7 @@ def _weights_file(path: Path) -> Path:
 
 def read_state_dict(path: Path) -> dict[str, torch.Tensor]:
     """The tensors of a ``torch.save``d state dict; all but torch's zip format with one pickle is refused unread."""
-    if not zipfile.is_zipfile(path):
-        raise CheckpointError(
-            f"{path}: refused: not torch's zip checkpoint format (a legacy torch file or a raw pickle "
-            "would be unpickled outside the restricted reader); save_pretrained writes the zip format"
-        )
-    with zipfile.ZipFile(path) as archive:
-        names = archive.namelist()
-    if any("/code/" in f"/{n}" or n.endswith("constants.pkl") for n in names):
-        raise CheckpointError(f"{path}: refused: a TorchScript archive (its code runs when it loads)")
-    pickles = [n for n in names if n.endswith(".pkl")]
-    if [n.split("/")[-1] for n in pickles] != ["data.pkl"]:
-        raise CheckpointError(f"{path}: refused: a torch checkpoint holds one pickle, data.pkl; found {pickles}")
+    check_container(path, "stable-worldmodel's save_pretrained")
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:  # torch's message goes on to suggest weights_only=False: not here
