@@ -49,6 +49,27 @@ def run_follows_report():
     return _run_follows_report
 
 
+@pytest.fixture
+def suite_run(pytester: pytest.Pytester, checkpoint: Path):
+    """``suite_run(*options, tasks="2", conditions="low_light,delay_5")``: the sensing suite on the test checkpoint
+    with the smoke planner, in a pytester subprocess (torch and mujoco do not run in-process)."""
+
+    def run(*extra: str, tasks: str = "2", conditions: str = "low_light,delay_5") -> pytest.RunResult:
+        return pytester.runpytest_subprocess(
+            "-p",
+            "no:cacheprovider",
+            "--wm=dinowm",
+            "--suite=sensing",
+            f"--wm-checkpoint={checkpoint}",
+            f"--wm-tasks={tasks}",
+            f"--wm-conditions={conditions}",
+            "--wm-profile=smoke",
+            *extra,
+        )
+
+    return run
+
+
 @pytest.fixture(scope="session")
 def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A randomly initialised small DINO-WM checkpoint: the suites' plumbing tests run on it (real model, real

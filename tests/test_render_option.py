@@ -124,21 +124,6 @@ def test_missing_or_foreign_sidecar_is_an_error_that_says_how_to_build_it(tmp_pa
         preflight.simulator(_ogbench_run(), taskset, taskset.tasks[:1])
 
 
-def run(pytester, checkpoint, *extra):
-    return pytester.runpytest_subprocess(
-        "-p",
-        "no:cacheprovider",
-        "--wm=dinowm",
-        "--suite=sensing",
-        f"--wm-checkpoint={checkpoint}",
-        "--wm-tasks=1",
-        "--wm-conditions=low_light",
-        "--wm-profile=smoke",
-        "--wm-cache=cache",
-        *extra,
-    )
-
-
 TAMPER = """
 import json
 from pathlib import Path
@@ -154,9 +139,9 @@ fd.sidecar_path = lambda env, render: Path("tampered.json").resolve()
 
 
 @pytest.mark.slow
-def test_tampered_sidecar_digest_stops_the_run(pytester, checkpoint):
+def test_tampered_sidecar_digest_stops_the_run(pytester, suite_run):
     pytester.makeconftest(TAMPER)
-    result = run(pytester, checkpoint, "--wm-render=ogbench")
+    result = suite_run("--wm-cache=cache", "--wm-render=ogbench", tasks="1", conditions="low_light")
     assert result.ret == pytest.ExitCode.USAGE_ERROR, result.stdout.str()[-2000:] + result.stderr.str()[-2000:]
     result.stderr.fnmatch_lines(
         [
@@ -178,10 +163,14 @@ def test_tampered_sidecar_digest_stops_the_run(pytester, checkpoint):
     reason="about 8 minutes (the first ogbench run renders the "
     "whole task set's pre-rolls for d_step, 1,550 frames at ~0.2 s); WMROBUST_LONG=1 runs it",
 )
-def test_ogbench_run_records_its_render_and_keys_its_cache_apart(pytester, checkpoint, run_follows_report):
+def test_ogbench_run_records_its_render_and_keys_its_cache_apart(pytester, suite_run, run_follows_report):
     """Real runs; the ogbench one renders the whole task set's pre-rolls for d_step (~1550 frames, minutes)."""
-    ogbench = run(pytester, checkpoint, "--wm-render=ogbench", "--wm-report=ogbench")
-    fast = run(pytester, checkpoint, "--wm-report=fast")  # same cache: nothing of the ogbench run may be reused
+    ogbench = suite_run(
+        "--wm-cache=cache", "--wm-render=ogbench", "--wm-report=ogbench", tasks="1", conditions="low_light"
+    )
+    fast = suite_run(
+        "--wm-cache=cache", "--wm-report=fast", tasks="1", conditions="low_light"
+    )  # same cache: nothing of the ogbench run may be reused
     a, b = (json.loads((pytester.path / name / "report.json").read_text()) for name in ("ogbench", "fast"))
     run_follows_report(ogbench, a)
     run_follows_report(fast, b)

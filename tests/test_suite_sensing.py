@@ -13,20 +13,6 @@ import pytest
 pytestmark = pytest.mark.slow
 
 
-def run(pytester, checkpoint, *extra):
-    return pytester.runpytest_subprocess(
-        "-p",
-        "no:cacheprovider",
-        "--wm=dinowm",
-        "--suite=sensing",
-        f"--wm-checkpoint={checkpoint}",
-        "--wm-tasks=2",
-        "--wm-conditions=low_light,delay_5",
-        "--wm-profile=smoke",
-        *extra,
-    )
-
-
 def numbers(report):
     """Every measured value of a report, without wall-clock timings (which no two runs share)."""
 
@@ -38,10 +24,10 @@ def numbers(report):
     return strip({c: {"stages": r["stages"], "per_task": r["per_task"]} for c, r in report["conditions"].items()})
 
 
-def test_same_numbers_with_and_without_xdist(pytester, checkpoint, run_follows_report):
+def test_same_numbers_with_and_without_xdist(pytester, suite_run, run_follows_report):
     """Each run has its own cache, so every number below was computed by the run that reports it."""
-    serial = run(pytester, checkpoint, "--wm-report=serial", "--wm-cache=c0", "-n", "0")
-    parallel = run(pytester, checkpoint, "--wm-report=parallel", "--wm-cache=c2", "-n", "2")
+    serial = suite_run("--wm-report=serial", "--wm-cache=c0", "-n", "0")
+    parallel = suite_run("--wm-report=parallel", "--wm-cache=c2", "-n", "2")
     a = json.loads((pytester.path / "serial" / "report.json").read_text())
     b = json.loads((pytester.path / "parallel" / "report.json").read_text())
     run_follows_report(serial, a)
@@ -55,7 +41,7 @@ def test_same_numbers_with_and_without_xdist(pytester, checkpoint, run_follows_r
     for result in (serial, parallel):
         result.stdout.fnmatch_lines(["wmrobust: 1/6 episodes (17%)*", "wmrobust: 6/6 episodes (100%)*done*"])
     # xdist's explicit gateways (the form remote machines take: --tx ssh=host//python=...) give the same numbers.
-    gateways = run(pytester, checkpoint, "--wm-report=gateways", "--wm-cache=ct", "--tx", "2*popen", "--dist", "load")
+    gateways = suite_run("--wm-report=gateways", "--wm-cache=ct", "--tx", "2*popen", "--dist", "load")
     assert gateways.ret == serial.ret
     c = json.loads((pytester.path / "gateways" / "report.json").read_text())
     run_follows_report(gateways, c)
@@ -70,20 +56,20 @@ def test_same_numbers_with_and_without_xdist(pytester, checkpoint, run_follows_r
             r["degraded_runs"],
         )
     # A rerun on a finished cache (an interrupted run resumed, or a report rebuilt) computes nothing and agrees.
-    again = run(pytester, checkpoint, "--wm-report=again", "--wm-cache=c0", "-n", "2")
+    again = suite_run("--wm-report=again", "--wm-cache=c0", "-n", "2")
     d = json.loads((pytester.path / "again" / "report.json").read_text())
     run_follows_report(again, d)
     assert again.ret == serial.ret and json.dumps(numbers(d), sort_keys=True) == json.dumps(numbers(a), sort_keys=True)
     assert d["clean_runs"]["computed"] == 0 and d["degraded_runs"]["computed"] == 0
 
 
-def test_terminal_table_reports_and_threshold_file(pytester, checkpoint):
+def test_terminal_table_reports_and_threshold_file(pytester, suite_run):
     pytester.makefile(
         ".toml",
         pyproject="[tool.wmrobust]\nresidual_max = 1e9\nrepr_max = 1e9\nsame_top_min = 0\n"
         "dsr_lower_min = -1\n[tool.wmrobust.conditions.delay_5]\nrepr_max = 1e-9\n",
     )
-    result = run(pytester, checkpoint, "--wm-report=out")
+    result = suite_run("--wm-report=out")
     result.assert_outcomes(passed=7, failed=1)
     result.stdout.fnmatch_lines(
         [
@@ -103,26 +89,26 @@ def test_terminal_table_reports_and_threshold_file(pytester, checkpoint):
     assert "data:image/png;base64," in (pytester.path / "out" / "report.html").read_text()
 
 
-def test_malformed_threshold_file_is_a_usage_error_with_the_line(pytester, checkpoint):
+def test_malformed_threshold_file_is_a_usage_error_with_the_line(pytester, suite_run):
     pytester.makefile(".toml", wmrobust="residual_max = 0.5\nsame_top_min = = 3\n")
-    result = run(pytester, checkpoint)
+    result = suite_run()
     assert result.ret == pytest.ExitCode.USAGE_ERROR
     result.stderr.fnmatch_lines(["*wmrobust.toml: not valid TOML: *line 2*"])
     pytester.makefile(".toml", wmrobust="residual_mx = 0.5\n")
-    run(pytester, checkpoint).stderr.fnmatch_lines(["*unknown key 'residual_mx'; allowed here: *residual_max*"])
+    suite_run().stderr.fnmatch_lines(["*unknown key 'residual_mx'; allowed here: *residual_max*"])
 
 
-def test_release_gate_passes_on_itself_and_fails_on_a_regression(pytester, checkpoint):
-    run(pytester, checkpoint, "--wm-report=base")
+def test_release_gate_passes_on_itself_and_fails_on_a_regression(pytester, suite_run):
+    suite_run("--wm-report=base")
     base = pytester.path / "base" / "report.json"
-    same = run(pytester, checkpoint, f"--wm-compare={base}", "--wm-compare-fail=residual=0,sr_degraded=0")
+    same = suite_run(f"--wm-compare={base}", "--wm-compare-fail=residual=0,sr_degraded=0")
     same.stdout.fnmatch_lines(
         ["*wmrobust: release gate*", "*release gate against *: 0 regression(s) in 4 comparisons*"]
     )
     better = json.loads(base.read_text())
     better["conditions"]["delay_5"]["stages"]["internal"]["residual"] -= 0.5  # a baseline that was clearly better
     (pytester.path / "better.json").write_text(json.dumps(better))
-    worse = run(pytester, checkpoint, "--wm-compare=better.json", "--wm-compare-fail=residual=0.1")
+    worse = suite_run("--wm-compare=better.json", "--wm-compare-fail=residual=0.1")
     assert worse.ret == pytest.ExitCode.TESTS_FAILED
     worse.stdout.fnmatch_lines(["delay_5 *residual*REGRESSED*", "*1 regression(s) in 2 comparisons*"])
     assert worse.parseoutcomes().get("failed", 0) == same.parseoutcomes().get("failed", 0)  # the gate adds no test
@@ -139,7 +125,7 @@ def test_release_gate_passes_on_itself_and_fails_on_a_regression(pytester, check
         ),
     ],
 )
-def test_gate_refuses_bad_baselines_and_rules(pytester, checkpoint, args, message):
+def test_gate_refuses_bad_baselines_and_rules(pytester, suite_run, args, message):
     (pytester.path / "base").mkdir()
     (pytester.path / "base" / "report.json").write_text(
         json.dumps(
@@ -155,16 +141,16 @@ def test_gate_refuses_bad_baselines_and_rules(pytester, checkpoint, args, messag
         )
     )
     # (a baseline from an earlier stack, planner or task-set version is named in the same message)
-    result = run(pytester, checkpoint, *args)
+    result = suite_run(*args)
     assert result.ret == pytest.ExitCode.USAGE_ERROR
     result.stderr.fnmatch_lines([message])
 
 
-def test_failures_read_as_verdicts_and_undecidable_checks_are_skipped_with_their_reason(pytester, checkpoint):
+def test_failures_read_as_verdicts_and_undecidable_checks_are_skipped_with_their_reason(pytester, suite_run):
     """2 tasks cannot decide Stage 4 at dsr_lower_min -0.25 (no outcome could pass): a skip saying so, not a red test;
     a failed stage shows its verdict line, not the test's source or the plugin's internals."""
     pytester.makefile(".toml", pyproject="[tool.wmrobust]\nrepr_max = 1e-9\n")
-    result = run(pytester, checkpoint, "--wm-report=out", "--wm-conditions=low_light", "-rs")
+    result = suite_run("--wm-report=out", "--wm-conditions=low_light", "-rs")
     result.assert_outcomes(failed=1, skipped=1, passed=result.parseoutcomes().get("passed", 0))
     out = result.stdout.str()
     assert "WmFixture(" not in out and "def test_representation_shift" not in out
@@ -186,5 +172,5 @@ def test_failures_read_as_verdicts_and_undecidable_checks_are_skipped_with_their
         picture.startswith(b"\xff\xd8")
         and base64.b64encode(picture).decode() in (pytester.path / "out" / "report.html").read_text()
     )
-    long = run(pytester, checkpoint, "--wm-conditions=low_light", "--tb=long", "-k", "representation")
+    long = suite_run("--wm-conditions=low_light", "--tb=long", "-k", "representation")
     assert "def test_representation_shift" in long.stdout.str()  # whoever wants the traceback still gets it
