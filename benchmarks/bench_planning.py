@@ -7,7 +7,10 @@ The bound is the same number of raw matrix multiplications of the same shapes
 and precision (every Linear layer the predictor runs during the plan, recorded
 by forward hooks on one CEM iteration's rollout, replayed as bare ``torch.mm``),
 timed in the same run: the ratio says how much the model code adds on top of
-the arithmetic it cannot avoid. Default: every shipped model, in fp32 and bf16.
+the arithmetic it cannot avoid. Default: every shipped model, as the reference
+rollout (fp32, the predictor over the whole window at every step, as it was
+trained and as planning ran before the shared-context rollout), then fp32 and
+bf16.
 """
 
 from __future__ import annotations
@@ -59,7 +62,11 @@ def main() -> None:
     parser.add_argument("--runs", default=",".join(shipped()), help="model@env pairs (default: every shipped model)")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--precisions", default="fp32,bf16", help="rollout precisions to time (default both)")
+    parser.add_argument(
+        "--precisions",
+        default="reference,fp32,bf16",
+        help="what to time: reference (fp32, the whole window every step, as trained), fp32, bf16 (default all)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     settings = CEMSettings()
@@ -78,10 +85,12 @@ def main() -> None:
             context = model.encode(frames, proprio)
             goal = model.encode(frames[:, -1:], None if proprio is None else proprio[:, -1:])[:, 0]
             past = torch.zeros(1, model.history - 1, model.frameskip * model.env_action_dim)
+            if precision == "reference":
+                model.rollout = model.reference_rollout  # type: ignore[method-assign]
             shapes = linear_shapes(model, context, past, settings.samples, settings.horizon)
-            apply(model, precision)
+            apply(model, "fp32" if precision == "reference" else precision)
             planner = CEMPlanner(model, settings)
-            dtype = DTYPES[precision]
+            dtype = DTYPES.get(precision, torch.float32)
             mats = [(torch.randn(r, i).to(dtype), torch.randn(i, o).to(dtype)) for r, i, o in shapes]
             plan_times, mm_times = [], []
             for rep in range(args.repeats):  # alternate, so both see the same machine state

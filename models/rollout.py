@@ -57,7 +57,22 @@ class SlidingRollout:
         self.predictor.to(DTYPES[precision])
         self.precision = precision
 
+    def next_whole_window(self, window: torch.Tensor, actions: torch.Tensor, shared: int) -> torch.Tensor:
+        """The predictor run over the whole window, as in training, keeping the last frame (``shared`` unused)."""
+        raise NotImplementedError
+
     @torch.no_grad()
     def rollout(self, context: torch.Tensor, past_actions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         dtype = DTYPES[self.precision]
         return self.unroll(context.to(dtype), past_actions.to(dtype), actions.to(dtype)).float()
+
+    @torch.no_grad()
+    def reference_rollout(
+        self, context: torch.Tensor, past_actions: torch.Tensor, actions: torch.Tensor
+    ) -> torch.Tensor:
+        """``rollout`` the way training runs the predictor: the whole window at every step, nothing shared. The
+        same arithmetic summed in another order (``rollout`` must agree with it to float rounding), and slower:
+        the yardstick for tests and benchmarks."""
+        dtype = DTYPES[self.precision]
+        out = slide(self.next_whole_window, context.to(dtype), past_actions.to(dtype), actions.to(dtype))
+        return out.float()

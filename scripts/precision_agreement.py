@@ -28,20 +28,6 @@ _WORKER: dict = {}
 VARIANTS = ("fp32", "bf16", "fp32-whole-window", "fp32-other-seed")
 
 
-def _whole_window(model) -> None:
-    """Make a shipped model's rollout run the predictor over the whole window, keeping the last frame."""
-    predictor = model.predictor
-    if hasattr(predictor, "next_frame"):  # DINO-WM
-
-        def next_frame(tokens, proprio, actions, shared):
-            t, p = predictor(tokens, proprio, actions)
-            return t[:, -1], p[:, -1]
-
-        predictor.next_frame = next_frame
-    else:  # LeWM
-        predictor.next_embedding = lambda embeddings, actions, shared: predictor(embeddings, actions)[:, -1]
-
-
 def _agent(spec: str, env_name: str, profile: str, variant: str):
     from pytest_wmrobust import envs, precision
     from pytest_wmrobust.closed_loop import Agent
@@ -51,7 +37,7 @@ def _agent(spec: str, env_name: str, profile: str, variant: str):
     model = load_model(spec, env_name)
     precision.apply(model, "bf16" if variant == "bf16" else "fp32")
     if variant == "fp32-whole-window":
-        _whole_window(model)
+        model.rollout = model.reference_rollout  # type: ignore[method-assign]
     return Agent(envs.make(env_name), model, CEMPlanner(model, PROFILES[profile]))
 
 

@@ -15,19 +15,6 @@ from pytest_wmrobust.models.rollout import slide
 TOL = 1e-5  # relative to the largest latent: float reordering only, the same products summed in another order
 
 
-def whole_window(model):
-    """The predictor over the whole window, keeping its last entry: what training computes."""
-    if isinstance(model, DinoWM):
-
-        def next_latent(window, actions, shared):
-            tokens, proprio = model.split(window)
-            t, p = model.predictor(tokens, proprio, actions)
-            return torch.cat([t[:, -1].flatten(1), p[:, -1]], -1)
-
-        return next_latent
-    return lambda window, actions, shared: model.predictor(window, actions)[:, -1]
-
-
 def randomised(model):
     """Untrained weights are degenerate (LeWM's gates start at zero): give every parameter a random value."""
     gen = torch.Generator().manual_seed(0)
@@ -52,7 +39,7 @@ def test_rollout_equals_the_whole_window_forward(model, batched_context):
     actions = torch.randn(b, 5, a, generator=gen)
     with torch.no_grad():
         fast = model.rollout(context, past, actions)
-        reference = slide(whole_window(model), context, past, actions)
+        reference = model.reference_rollout(context, past, actions)
     assert fast.shape == reference.shape == (b, 5, latent)
     assert (fast - reference).abs().max() < TOL * reference.abs().max()
     # the candidates differ, so their predictions must too: the check above is not comparing constants

@@ -78,6 +78,11 @@ class DinoWM(SlidingRollout, NormalisedActions, nn.Module):
         next_tokens, next_proprio = self.predictor.next_frame(tokens, proprio, actions, shared)
         return torch.cat([next_tokens.flatten(1), next_proprio], -1)
 
+    def next_whole_window(self, window: torch.Tensor, actions: torch.Tensor, shared: int) -> torch.Tensor:
+        tokens, proprio = self.split(window)
+        next_tokens, next_proprio = self.predictor(tokens, proprio, actions)
+        return torch.cat([next_tokens[:, -1].flatten(1), next_proprio[:, -1]], -1)
+
     @property
     def distance_doc(self) -> str:
         """What ``distance`` is, for reports: the planner's cost, which every stage measures in."""

@@ -54,6 +54,9 @@ class LeWM(SlidingRollout, NormalisedActions, nn.Module):
         """``rollout`` with gradients (training)."""
         return slide(self.predictor.next_embedding, context, past_actions, actions)
 
+    def next_whole_window(self, window: torch.Tensor, actions: torch.Tensor, shared: int) -> torch.Tensor:
+        return self.predictor(window, actions)[:, -1]
+
     @property
     def distance_doc(self) -> str:
         """What ``distance`` is, for reports: the planner's cost, which every stage measures in."""
