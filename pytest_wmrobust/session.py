@@ -49,8 +49,8 @@ class ConditionResult:
     model: str = ""
     clean_solved_only: bool = False  # evaluated on the tasks the model solves under clean sensing (the cube suite)
     per_task: list[dict] = field(default_factory=list)
-    stage123: dict = field(default_factory=dict)
-    stage4: dict = field(default_factory=dict)
+    internal: dict = field(default_factory=dict)
+    outcome: dict = field(default_factory=dict)
     exposure: dict = field(default_factory=dict)
     frames: dict = field(default_factory=dict)  # the worst task's first-call window as PNG (HTML only, not report.json)
 
@@ -61,7 +61,7 @@ class ConditionResult:
             "clean_solved_only": self.clean_solved_only,
             "tasks": len(self.per_task),
             "per_task": self.per_task,
-            "stages": {"internal": self.stage123, "outcome": self.stage4},
+            "stages": {"internal": self.internal, "outcome": self.outcome},
             "exposure": self.exposure,
         }
 
@@ -285,8 +285,8 @@ class WmSession:
                     "degraded": entry["degraded"],
                 }
             )
-        result.stage123 = stages.aggregate_internal(internal)
-        result.stage4 = stages.outcome(clean_eps, deg_eps)
+        result.internal = stages.aggregate_internal(internal)
+        result.outcome = stages.outcome(clean_eps, deg_eps)
         result.exposure = stages.exposure(clean_eps, deg_eps)
         result.frames = self._worst_task_frames(tasks, result, cond)
         self.results[name, clean_solved_only] = result

@@ -11,7 +11,7 @@ from pytest_wmrobust.fixtures.run import WmFixture
 
 
 def test_representation_shift(condition: str, wm: WmFixture) -> None:
-    value = wm.result(condition).stage123["d_repr"]
+    value = wm.result(condition).internal["d_repr"]
     wm.verdict(
         checks.representation(value, wm.threshold("repr_max", condition)),
         condition,
@@ -20,7 +20,7 @@ def test_representation_shift(condition: str, wm: WmFixture) -> None:
 
 
 def test_prediction_residual(condition: str, wm: WmFixture) -> None:
-    value = wm.result(condition).stage123["residual"]
+    value = wm.result(condition).internal["residual"]
     wm.verdict(
         checks.prediction(value, wm.threshold("residual_max", condition)),
         condition,
@@ -29,7 +29,7 @@ def test_prediction_residual(condition: str, wm: WmFixture) -> None:
 
 
 def test_planner_preference(condition: str, wm: WmFixture) -> None:
-    stage = wm.result(condition).stage123
+    stage = wm.result(condition).internal
     check = checks.planning(stage["same_top_fraction"], wm.threshold("same_top_min", condition))
     wm.verdict(
         check,
@@ -40,7 +40,7 @@ def test_planner_preference(condition: str, wm: WmFixture) -> None:
 
 
 def test_task_outcome(condition: str, wm: WmFixture) -> None:
-    out = wm.result(condition).stage4
+    out = wm.result(condition).outcome
     check = checks.outcome(out["ci_low"], wm.threshold("dsr_lower_min", condition), out["n"])
     wm.verdict(
         check,

@@ -17,7 +17,7 @@ from typing import Any
 
 from .condition import Condition
 from .params import Param
-from .temporal import Delay, Delay10, FrameLoss, SubstitutionCurrent, SubstitutionPrior, TemporalCondition
+from .temporal import Delay5, Delay10, FrameLoss, SubstitutionCurrent, SubstitutionPrior, TemporalCondition
 from .visual import LowLight, MotionBlur, Overexposure, TransientOcclusion, VisualCondition
 from .water_drop import WaterDrop
 
@@ -30,7 +30,7 @@ _TYPES: dict[str, type[Condition]] = {
     "frame_loss": FrameLoss,
     "substitution_prior": SubstitutionPrior,
     "substitution_current": SubstitutionCurrent,
-    "delay_5": Delay,
+    "delay_5": Delay5,
     "delay_10": Delay10,
 }
 

@@ -150,11 +150,22 @@ class DelayEpisode(TemporalEpisode):
 
 
 class Delay(TemporalCondition):
-    """The sensor frame at env step t is f_max(0, t - steps), with its proprioception."""
+    """The sensor frame at env step t is f_max(0, t - steps), with its proprioception; Table 1 has two settings."""
 
-    specs = (Param("steps", 5, 0, 200, neutral=0, doc="delay in env steps; 0 is the identity", integer=True),)
     episode_type = DelayEpisode
 
 
+def _steps(default: int) -> tuple[Param, ...]:
+    return (Param("steps", default, 0, 200, neutral=0, doc="delay in env steps; 0 is the identity", integer=True),)
+
+
+class Delay5(Delay):
+    """delay_5: five env steps by default."""
+
+    specs = _steps(5)
+
+
 class Delay10(Delay):
-    specs = (Param("steps", 10, 0, 200, neutral=0, doc="delay in env steps; 0 is the identity", integer=True),)
+    """delay_10: ten env steps by default."""
+
+    specs = _steps(10)
