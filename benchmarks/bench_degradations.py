@@ -52,9 +52,9 @@ def main() -> None:
         for frame in frames * 4:
             stream.push(frame)
             start = time.perf_counter()
-            stream.window()
+            stream.planning_window()
             window_times.append((time.perf_counter() - start) * 1e3)
-    print(f"SensingStream.window() (3 entries, any condition): median {np.median(window_times):.3f} ms")
+    print(f"SensingStream.planning_window() (3 entries, any condition): median {np.median(window_times):.3f} ms")
 
 
 if __name__ == "__main__":

@@ -126,7 +126,7 @@ class Agent:
     def first_call(self, task: Task, condition: Condition | None, run_seed: int, goal: torch.Tensor) -> FirstCall:
         """The first planning call alone (no closed loop): what Stages 1-3 need, for fuzzing and breaking points."""
         stream, log = self.start(task, condition, run_seed)
-        window = stream.window()
+        window = stream.planning_window()
         past = self.past_actions(window, log)
         seed = planning_seed(run_seed, task, 0)
         return FirstCall(
@@ -142,7 +142,7 @@ class Agent:
         ep = Episode(task.id, name, False, None, float("nan"), 0, 0)
         execute = self.planner.settings.execute
         while ep.steps < taskset.budget and not ep.success:
-            window = stream.window()
+            window = stream.planning_window()
             past = self.past_actions(window, log)
             seed = planning_seed(run_seed, task, ep.plans)
             start = time.perf_counter()

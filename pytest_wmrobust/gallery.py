@@ -38,14 +38,16 @@ def gallery(env_name: str, task_index: int, seed: int = 0) -> np.ndarray:
         cond = degradations.make(name, **({"p": 1.0} if name == "transient_occlusion" else {}))
         stream = SensingStream(cond, seed=seed, task_id=task.id)
         stream.prefill(frames)
-        visual.append(_label(stream.window().frames[-1], name + (" (p=1)" if name == "transient_occlusion" else "")))
+        visual.append(
+            _label(stream.planning_window().frames[-1], name + (" (p=1)" if name == "transient_occlusion" else ""))
+        )
     rows = [np.concatenate(visual[:3], 1), np.concatenate(visual[3:], 1)]
     for temporal_name in (None, *degradations.TEMPORAL):
         stream = SensingStream(
             None if temporal_name is None else degradations.make(temporal_name), seed=seed, task_id=task.id
         )
         stream.prefill(frames)
-        w = stream.window()
+        w = stream.planning_window()
         small = [cv2.resize(f, (112, 112), interpolation=cv2.INTER_AREA) for f in w.frames]
         marked = zip(small, w.indices, w.corrupted, strict=True)
         tiles = [_label(f, f"t={i}" + ("*" if bad else "")) for f, i, bad in marked]

@@ -65,7 +65,7 @@ class Probe:
         if key not in self._shift:
             s, t = self.session, self.session.tasks[task]
             stream, _ = s.agent.start(t, degradations.make(name, **params), s.settings.seed)
-            clean, degraded = s.agent.context(stream.clean_window()), s.agent.context(stream.window())
+            clean, degraded = s.agent.context(stream.clean_window()), s.agent.context(stream.planning_window())
             self._shift[key] = stages.window_distance(s.agent.model, clean, degraded) / s.d_step
         return self._shift[key]
 

@@ -38,7 +38,7 @@ def restore_latest(window: Window, clean: Window) -> Window:
 def counterfactual(agent: Agent, task: Task, condition: Condition, run_seed: int, goal: torch.Tensor) -> dict:
     """Plans (a) degraded, (b) latest restored, (c) clean at the start state, and how far (a), (b) are from (c)."""
     stream, log = agent.start(task, condition, run_seed)
-    degraded, clean = stream.window(), stream.clean_window()
+    degraded, clean = stream.planning_window(), stream.clean_window()
     restored = restore_latest(degraded, clean)
     seed = planning_seed(run_seed, task, 0)
     past = agent.past_actions(clean, log)

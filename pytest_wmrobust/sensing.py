@@ -144,8 +144,8 @@ class SensingStream:
         t = self.t if t is None else t
         return tuple(max(0, t - (self.history - 1 - k) * self.frameskip) for k in range(self.history))
 
-    def window(self) -> Window:
-        """The window the planner consumes now; counts as one planning call in ``exposure()``."""
+    def planning_window(self) -> Window:
+        """The window a planning call consumes now: counted as one call in ``exposure()`` (``clean_window`` is not)."""
         window = self._build(degraded=True)
         ledger = self._exposure
         corrupted = window.corrupted

@@ -310,7 +310,7 @@ class WmSession:
             why = f"no down-flip; largest Stage 1 shift ({row['d_repr']:.3g})"
         task = next(t for t in tasks if t.id == row["task"])
         stream, _ = self.agent.start(task, cond, self.settings.seed)
-        seen = stream.window()  # the first planning call's window, as the run consumed it
+        seen = stream.planning_window()  # the first planning call's window, as the run consumed it
         picture = window_pair(stream.clean_window(), seen, f"{cond.name} on {task.id}", why)
         return {"task": task.id, "why": why, "png": picture}
 

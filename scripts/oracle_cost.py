@@ -44,7 +44,7 @@ def main() -> None:
         task = taskset.tasks[i]
         goal = agent.goal(task)
         stream, log = agent.start(task, None, 0)
-        window = stream.window()
+        window = stream.planning_window()
         ctx, past = agent.context(window), agent.past_actions(window, log)
         oracle = np.zeros((25, model.env_action_dim), np.float32)
         oracle[:20] = task.oracle_actions[:20]

@@ -19,7 +19,7 @@ CONDITIONS = ("delay_5", "delay_10")
 
 def test_restoring_the_latest_entry_moves_the_plan_toward_clean(condition: str, wm: WmFixture) -> None:
     found = wm.recovery(condition)
-    wm.find("recovery", found)
+    wm.add_to_report("recovery", found)
     s = found["summary"]
     if s["pairs"] == 0:
         pytest.skip(f"{condition}: no task's degraded plan differed from the clean one; nothing to restore")

@@ -31,9 +31,9 @@ def stream(name=None, n=40, seed=0, task_id=0, **params):
 def test_clean_window_is_spaced_by_frameskip_and_clamped():
     s = SensingStream(None, seed=0)
     s.push(tagged_frames(1)[0])
-    assert s.window().indices == (0, 0, 0)
+    assert s.planning_window().indices == (0, 0, 0)
     s.prefill(tagged_frames(7)[1:])
-    w = s.window()
+    w = s.planning_window()
     assert w.indices == (0, 1, 6) and w.clean_indices == (0, 1, 6)
     assert [int(f[0, 0, 0]) for f in w.frames] == [0, 1, 6]
     assert SensingStream(None, seed=0, history=4, frameskip=2).clean_indices(9) == (3, 5, 7, 9)
@@ -52,7 +52,7 @@ def test_clean_window_is_spaced_by_frameskip_and_clamped():
 @given(n=st.integers(1, 80), seed=st.integers(0, 2**32))
 def test_neutral_temporal_setting_is_identity(name, neutral, n, seed):
     degraded, clean = stream(name, n=n, seed=seed, **neutral), stream(None, n=n, seed=seed)
-    a, b = degraded.window(), clean.window()
+    a, b = degraded.planning_window(), clean.planning_window()
     assert a.indices == b.indices and np.array_equal(a.frames, b.frames) and np.array_equal(a.proprio, b.proprio)
     assert not degraded.exposure().exposed
 
@@ -60,7 +60,7 @@ def test_neutral_temporal_setting_is_identity(name, neutral, n, seed):
 @given(d=st.integers(0, 60), n=st.integers(1, 90))
 def test_delay_delivers_exactly_f_t_minus_d_with_its_proprio(d, n):
     s = stream("delay_5", n=n, steps=d)
-    w = s.window()
+    w = s.planning_window()
     expected = tuple(max(0, i - d) for i in s.clean_indices())
     assert w.indices == expected
     assert [int(f[0, 0, 0]) for f in w.frames] == [i % 256 for i in expected]
@@ -96,9 +96,9 @@ def test_frame_loss_draws_do_not_depend_on_query_order():
 
 @given(n=st.integers(1, 90), seed=st.integers(0, 2**32))
 def test_substitutions_touch_only_their_entry(n, seed):
-    clean = stream(None, n=n).window()
-    prior = stream("substitution_prior", n=n, seed=seed).window()
-    current = stream("substitution_current", n=n, seed=seed).window()
+    clean = stream(None, n=n).planning_window()
+    prior = stream("substitution_prior", n=n, seed=seed).planning_window()
+    current = stream("substitution_current", n=n, seed=seed).planning_window()
     a, b, c = clean.indices
     assert prior.indices == (a, a, c) and current.indices == (a, b, b)
     assert np.array_equal(prior.frames[[0, 2]], clean.frames[[0, 2]]) and np.array_equal(
@@ -112,13 +112,13 @@ def test_substitution_prior_position_must_fit_the_history():
         SensingStream(degradations.make("substitution_prior", position=2), seed=0)
     s = SensingStream(degradations.make("substitution_prior", position=2), seed=0, history=5, frameskip=1)
     s.prefill(tagged_frames(10))
-    assert s.window().indices == (5, 6, 6, 8, 9)
+    assert s.planning_window().indices == (5, 6, 6, 8, 9)
 
 
 def test_substitution_probability_is_per_planning_call():
     def hits(seed):
         s = stream("substitution_current", n=60, seed=seed, p=0.5)
-        return [s.window().corrupted[-1] for _ in range(400)]
+        return [s.planning_window().corrupted[-1] for _ in range(400)]
 
     first = hits(3)
     assert binomtest(sum(first), 400, 0.5).pvalue > 0.001
@@ -129,7 +129,7 @@ def test_exposure_ledger_counts_consumed_windows():
     s = stream("frame_loss", n=31, seed=0)
     for t in range(31, 61):
         if t % 5 == 0:
-            s.window()
+            s.planning_window()
         s.push(tagged_frames(t + 1)[t], proprio(t + 1)[t])
     e = s.exposure()
     assert e.kind == "dropped" and e.calls == 6 and len(e.windows) == 6
@@ -143,8 +143,8 @@ def test_exposure_ledger_counts_consumed_windows():
 
 def test_delay_exposes_every_call_and_the_latest_entry():
     s = stream("delay_10", n=40)
-    s.window()
-    s.window()
+    s.planning_window()
+    s.planning_window()
     e = s.exposure()
     assert e.first_call_exposed and e.calls_exposed == 2 and e.calls_latest == 2 and e.latest_exposed
 
@@ -154,7 +154,7 @@ def test_same_seed_condition_and_task_same_windows(cond, seed, task):
     def run():
         s = SensingStream(cond, seed=seed, task_id=task)
         s.prefill(np.random.default_rng(1).integers(0, 256, (45, 16, 16, 3), dtype=np.uint8))
-        return [s.window() for _ in range(3)]
+        return [s.planning_window() for _ in range(3)]
 
     for a, b in zip(run(), run(), strict=True):
         assert a.indices == b.indices and np.array_equal(a.frames, b.frames)
@@ -172,7 +172,7 @@ def test_seed_and_task_change_the_draws():
 def test_visual_condition_degrades_window_pixels():
     s = SensingStream(degradations.make("low_light"), seed=0)
     s.prefill(tagged_frames(31))
-    w, c = s.window(), s.clean_window()
+    w, c = s.planning_window(), s.clean_window()
     assert w.indices == c.indices
     assert np.array_equal(w.frames, np.rint(0.2 * c.frames.astype(float)).astype(np.uint8))
 
@@ -183,7 +183,7 @@ def test_stream_errors_are_clear():
     with pytest.raises(ValueError, match="history must be an integer >= 1"):
         SensingStream(None, seed=0, history=0)
     with pytest.raises(RuntimeError, match="stream is empty"):
-        SensingStream(None, seed=0).window()
+        SensingStream(None, seed=0).planning_window()
     s = SensingStream(None, seed=0)
     s.push(tagged_frames(1)[0])
     with pytest.raises(ValueError, match="differs from the episode's frame shape"):
@@ -201,7 +201,7 @@ for name in degradations.CONDITIONS:
     s = SensingStream(degradations.make(name), seed=11, task_id="scene-drawer-007")
     s.prefill(np.random.default_rng(2).integers(0, 256, (60, 32, 32, 3), dtype=np.uint8))
     for _ in range(3):
-        w = s.window()
+        w = s.planning_window()
         h.update(w.frames.tobytes()); h.update(repr(w.indices).encode())
 print(h.hexdigest())
 """
@@ -234,7 +234,7 @@ def test_first_window_is_clean_with_probability_one_minus_p():
     for task in range(n):
         s = SensingStream(cond, seed=0, task_id=task)
         s.prefill(tagged_frames(31))
-        w, c = s.window(), s.clean_window()
+        w, c = s.planning_window(), s.clean_window()
         assert np.array_equal(w.frames[:2], c.frames[:2])  # pre-roll entries are untouched
         clean += bool(np.array_equal(w.frames, c.frames))
     low, high = binom.ppf([0.0005, 0.9995], n, 0.2)
