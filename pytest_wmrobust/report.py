@@ -23,7 +23,11 @@ from .registry import CONDITIONS
 if TYPE_CHECKING:
     from .collector import Collector
 
-FAMILY = {c: "visual" if i < 5 else "temporal" for i, c in enumerate(CONDITIONS)}
+
+def condition_order(name: str) -> tuple[int, str]:
+    """Sort key of a condition name: Table 1's order for the ten, then any other by name."""
+    return (CONDITIONS.index(name), "") if name in CONDITIONS else (len(CONDITIONS), name)
+
 
 SCHEMA = "pytest-wmrobust/report"
 SCHEMA_VERSION = 1
@@ -50,7 +54,7 @@ def build_report(collector: Collector) -> dict:
         results,
         key=lambda k: (
             models.index(results[k]["model"]) if results[k]["model"] in models else 0,
-            CONDITIONS.index(results[k]["condition"]["name"]),
+            condition_order(results[k]["condition"]["name"]),
         ),
     )
     return {
@@ -102,10 +106,10 @@ def build_report(collector: Collector) -> dict:
         "fuzz": sorted(collector.findings.get("fuzz", []), key=lambda f: f["test"]),
         "directional": sorted(collector.findings.get("directional", []), key=lambda f: f["test"]),
         "frontier": _frontier_order(collector.findings.get("frontier", [])),
-        "recovery": sorted(collector.findings.get("recovery", []), key=lambda r: CONDITIONS.index(r["condition"])),
+        "recovery": sorted(collector.findings.get("recovery", []), key=lambda r: condition_order(r["condition"])),
         "transitions": {
             m: stages.transitions(
-                {results[k]["condition"]["name"]: results[k] for k in ordered if results[k]["model"] == m}, FAMILY
+                {results[k]["condition"]["name"]: results[k] for k in ordered if results[k]["model"] == m}
             )
             for m in models
             if any(results[k]["model"] == m for k in ordered)
@@ -131,7 +135,7 @@ def build_report(collector: Collector) -> dict:
 
 def _frontier_order(found: list[dict]) -> list[dict]:
     stages = ("representation", "prediction", "planning")
-    return sorted(found, key=lambda f: (CONDITIONS.index(f["condition"]), stages.index(f["stage"])))
+    return sorted(found, key=lambda f: (condition_order(f["condition"]), stages.index(f["stage"])))
 
 
 def outcome_of(check: dict) -> str:
@@ -556,13 +560,7 @@ def figure_png(report: dict) -> bytes:
     labels = keys if len({r.get("model") for r in res}) > 1 else names
     limits = report.get("thresholds", {}).get("values", {})
     verdicts = {(c.get("key", c["condition"]), c["check"]): outcome_of(c) for c in report["checks"]}
-    colours = [
-        "#3b75af"
-        if (r["condition"].get("family") if isinstance(r.get("condition"), dict) else None) == "visual"
-        or n in CONDITIONS[:5]
-        else "#d1803a"
-        for n, r in zip(names, res, strict=True)
-    ]
+    colours = ["#3b75af" if r["condition"]["family"] == "visual" else "#d1803a" for r in res]
     x = list(range(len(keys)))
     fig, axes = plt.subplots(1, 4, figsize=(18, 4.6), constrained_layout=True)
     for ax, (title, (section, key), limit_key, check) in zip(axes, FIGURE_STAGES, strict=True):

@@ -156,16 +156,17 @@ def exposure(clean: list[Episode], degraded: list[Episode]) -> dict:
     }
 
 
-def transitions(conditions: dict[str, dict], family_of: dict[str, str]) -> dict:
+def transitions(conditions: dict[str, dict]) -> dict:
     """Per family, over tasks x conditions: outcome flips, large terminal-error increases and how they overlap.
 
-    ``conditions`` maps a condition to its result dict (``per_task`` rows with ``clean`` and ``degraded``
-    episodes); for transient occlusion, down-flips are split by whether the first planning window was clean.
+    ``conditions`` maps a condition to its result dict (its ``condition`` record, which names its family, and
+    ``per_task`` rows with ``clean`` and ``degraded`` episodes); for transient occlusion, down-flips are split by
+    whether the first planning window was clean.
     """
     out: dict[str, dict] = {}
     for name, res in conditions.items():
         fam = out.setdefault(
-            family_of[name],
+            res["condition"]["family"],
             {
                 "conditions": [],
                 "pairs": 0,

@@ -42,15 +42,19 @@ def row(clean_ok, deg_ok, clean_mm, deg_mm, first_clean=True):
 
 
 def test_transitions_count_flips_large_errors_and_their_overlap_per_family():
+    visual, temporal = {"family": "visual"}, {"family": "temporal"}  # each result names its family
     conditions = {
-        "low_light": {"per_task": [row(True, False, 10, 90), row(True, False, 10, 30), row(False, True, 80, 5)]},
-        "transient_occlusion": {
-            "per_task": [row(True, False, 10, 60, first_clean=True), row(True, True, 10, 10, False)]
+        "low_light": {
+            "condition": visual,
+            "per_task": [row(True, False, 10, 90), row(True, False, 10, 30), row(False, True, 80, 5)],
         },
-        "delay_5": {"per_task": [row(True, True, 10, 70)]},
+        "transient_occlusion": {
+            "condition": visual,
+            "per_task": [row(True, False, 10, 60, first_clean=True), row(True, True, 10, 10, False)],
+        },
+        "delay_5": {"condition": temporal, "per_task": [row(True, True, 10, 70)]},
     }
-    family = {"low_light": "visual", "transient_occlusion": "visual", "delay_5": "temporal"}
-    t = stages.transitions(conditions, family)
+    t = stages.transitions(conditions)
     v = t["visual"]
     assert (v["pairs"], v["clean_successes"], v["down_flips"], v["up_flips"]) == (5, 4, 3, 1)
     assert (v["large_error_increases_among_clean_successes"], v["down_flips_with_large_error"]) == (2, 2)
