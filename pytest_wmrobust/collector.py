@@ -83,7 +83,9 @@ class Collector:
         if "check" in payload:
             self.checks.append(payload["check"])
         if "result" in payload:
-            self.results[payload["check"]["key"]] = payload["result"]
+            key = payload["check"]["key"]
+            self.results[key] = payload["result"]
+            self.config.hook.pytest_wmrobust_condition_result(config=self.config, key=key, result=payload["result"])
         if payload.get("frames"):
             self.frames[payload["check"]["key"]] = payload["frames"]
         for section, finding in payload.get("findings", []):

@@ -95,11 +95,12 @@ def _tasks(value: str) -> int | tuple[int, ...]:
 
 def _conditions(value: str) -> tuple[str, ...]:
     names = tuple(v.strip() for v in value.split(",") if v.strip())
-    unknown = [n for n in names if n not in registry.CONDITIONS]
+    known = registry.conditions()
+    unknown = [n for n in names if n not in known and not registry.is_path(n)]
     if unknown or not names:
         raise ValueError(
             f"unknown condition(s) {', '.join(map(repr, unknown)) or repr(value)}; "
-            f"allowed: {', '.join(registry.CONDITIONS)}"
+            f"allowed: {', '.join(known)}, or 'package.module:ConditionClass'"
         )
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
@@ -264,6 +265,11 @@ def add_options(parser: pytest.Parser) -> None:
         else:
             group.addoption(opt.flag, dest=opt.dest, default=None, metavar=opt.metavar, help=opt.help)
         parser.addini(opt.ini, f"default for {opt.flag}: {opt.help.replace('%%', '%')}", default=opt.default)
+
+
+def active(config: pytest.Config) -> bool:
+    """Whether this run names a world model (``--wm`` or its ini twin): the plugin is inert otherwise."""
+    return raw(config, next(o for o in OPTIONS if o.dest == "wm"))[0] is not None
 
 
 def raw(config: pytest.Config, opt: Option) -> tuple[str | None, str]:

@@ -25,10 +25,23 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     options.add_options(parser)
 
 
+def pytest_addhooks(pluginmanager: pytest.PytestPluginManager) -> None:
+    from . import hookspecs
+
+    pluginmanager.add_hookspecs(hookspecs)
+
+
 @pytest.hookimpl(trylast=True)
 def pytest_configure(config: pytest.Config) -> None:
     from .settings import SETTINGS, RunSettings
 
+    if options.active(config):  # names other plugins add, before the options naming them are checked
+        from . import registry
+
+        for added in config.hook.pytest_wmrobust_add_conditions(config=config):
+            registry.add("condition", added)
+        for added in config.hook.pytest_wmrobust_add_models(config=config):
+            registry.add("model", added)
     settings = RunSettings.from_config(config)
     if settings is None:
         return

@@ -1,13 +1,19 @@
-"""Names the plugin accepts for models and suites, resolvable without heavy imports.
+"""Names the plugin accepts for models, conditions and suites, resolvable without heavy imports.
 
 Kept import-light on purpose: option validation at pytest start-up reads these
-tables, and the plugin must cost nothing until a run asks for it.
+tables, and the plugin must cost nothing until a run asks for it. Besides the
+built-ins, an installed package adds a model or a condition by name through the
+entry-point groups ``pytest_wmrobust.models`` (``name = "pkg.mod:factory"``) and
+``pytest_wmrobust.conditions`` (``name = "pkg.mod:ConditionClass"``); a run can
+also name either as ``pkg.mod:attr`` directly. Entry points are read from package
+metadata only: nothing is imported until a run uses it.
 """
 
 from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import Any
 
 BUILTIN_MODELS: dict[str, str] = {
     "dinowm": "pytest_wmrobust.models.dinowm:load",
@@ -31,16 +37,74 @@ CONDITIONS: tuple[str, ...] = (
 )
 
 _FACTORY = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
+MODEL_GROUP, CONDITION_GROUP = "pytest_wmrobust.models", "pytest_wmrobust.conditions"
+
+
+_ADDED: dict[str, dict[str, Any]] = {"condition": {}, "model": {}}  # by ``pytest_wmrobust_add_*`` hooks
+
+
+def add(kind: str, entries: dict[str, Any] | None) -> None:
+    """Names a ``pytest_wmrobust_add_conditions`` / ``_models`` hook returned (a class, or a factory)."""
+    builtin = CONDITIONS if kind == "condition" else tuple(BUILTIN_MODELS)
+    for name, value in (entries or {}).items():
+        if not isinstance(name, str) or not name or name in builtin or is_path(name):
+            raise ValueError(f"pytest_wmrobust_add_{kind}s: name {name!r} is taken or not a plain name")
+        if not callable(value):
+            raise ValueError(f"pytest_wmrobust_add_{kind}s: {name!r} maps to {value!r}, which is not a class/factory")
+        _ADDED[kind][name] = value
+
+
+def added(kind: str, name: str) -> Any:
+    """The class or factory a hook added under ``name`` (None if none did)."""
+    return _ADDED[kind].get(name)
+
+
+def installed(group: str) -> dict[str, str]:
+    """``name -> "module:attr"`` of the installed packages' entry points in ``group`` (metadata only)."""
+    from importlib.metadata import entry_points
+
+    return {ep.name: ep.value for ep in entry_points(group=group)}
+
+
+def is_path(spec: str) -> bool:
+    """Whether ``spec`` has the form ``package.module:attr``."""
+    return bool(_FACTORY.match(spec))
+
+
+def models() -> dict[str, str]:
+    """Every model name ``--wm`` accepts, with its ``module:factory``: the built-ins, then installed ones."""
+    hooked = dict.fromkeys(_ADDED["model"], "(added by a hook)")
+    return {**installed(MODEL_GROUP), **hooked, **BUILTIN_MODELS}  # nothing shadows a built-in
 
 
 def model_factory(spec: str) -> str:
-    """The ``module:factory`` path for ``--wm`` value ``spec`` (a built-in name or a user's own path)."""
-    if spec in BUILTIN_MODELS:
-        return BUILTIN_MODELS[spec]
-    if _FACTORY.match(spec):
+    """The ``module:factory`` path for ``--wm`` value ``spec`` (a model name or a user's own path); a name a hook
+    added is returned as it is (``wm.load_model`` takes its factory from ``added``)."""
+    named = models()
+    if spec in named and spec not in _ADDED["model"]:
+        return named[spec]
+    if spec in _ADDED["model"] or is_path(spec):
         return spec
     raise ValueError(
-        f"unknown world model {spec!r}; allowed: {', '.join(BUILTIN_MODELS)}, or 'package.module:factory' for your own"
+        f"unknown world model {spec!r}; allowed: {', '.join(named)}, or 'package.module:factory' for your own"
+    )
+
+
+def conditions() -> dict[str, str | None]:
+    """Every condition name ``--wm-conditions`` accepts: the ten (``None``: built in), then installed ones."""
+    extra = {**installed(CONDITION_GROUP), **dict.fromkeys(_ADDED["condition"], "(added by a hook)")}
+    return {**dict.fromkeys(CONDITIONS), **{n: v for n, v in extra.items() if n not in CONDITIONS}}
+
+
+def condition_source(name: str) -> str:
+    """The ``module:attr`` of a condition that is not built in (an installed name or a path); ``ValueError`` else."""
+    extra = conditions().get(name)
+    if extra is not None:
+        return extra
+    if is_path(name):
+        return name
+    raise ValueError(
+        f"unknown condition {name!r}; allowed: {', '.join(conditions())}, or 'package.module:ConditionClass'"
     )
 
 

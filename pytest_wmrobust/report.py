@@ -57,7 +57,7 @@ def build_report(collector: Collector) -> dict:
             condition_order(results[k]["condition"]["name"]),
         ),
     )
-    return {
+    report = {
         "schema": SCHEMA,
         "version": SCHEMA_VERSION,
         "interrupted": collector.interrupted,
@@ -131,6 +131,12 @@ def build_report(collector: Collector) -> dict:
             ],
         },
     }
+    extensions: dict = {}
+    for added in collector.config.hook.pytest_wmrobust_report(config=collector.config, report=report):
+        extensions |= added or {}
+    if extensions:
+        report["extensions"] = extensions
+    return report
 
 
 def _frontier_order(found: list[dict]) -> list[dict]:
@@ -502,6 +508,8 @@ def markdown(report: dict) -> str:
             for c in report["checks"]
         ]
         lines += ["", check_counts(report) + "."]
+    for name, entry in (report.get("extensions") or {}).items():  # what other plugins added (pytest_wmrobust_report)
+        lines += ["", f"## {name}", "", "```json", json.dumps(entry, indent=1, default=str), "```"]
     return "\n".join(lines) + "\n"
 
 

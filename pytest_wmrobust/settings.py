@@ -51,7 +51,7 @@ class RunSettings:
     def from_config(cls, config: pytest.Config) -> RunSettings | None:
         """The settings of an active run, ``None`` when ``--wm`` (or its ini twin) is not set."""
         by_dest = {opt.dest: opt for opt in options.OPTIONS}
-        if options.raw(config, by_dest["wm"])[0] is None:
+        if not options.active(config):
             suite = options.raw(config, by_dest["suite"])[0]
             if suite is not None:
                 raise pytest.UsageError(f"--suite={suite} needs --wm to name the world model under test")

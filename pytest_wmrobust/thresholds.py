@@ -112,14 +112,15 @@ def _check(table: Any, where: str, path: Path, level: str) -> None:
         if key == "fuzz":
             _check_examples(value, f"{where}fuzz", path)
         elif key == "conditions":
-            from .degradations import CONDITIONS
+            from .registry import conditions, is_path
 
             if not isinstance(value, dict):
                 raise ThresholdError(f"{path}: {where}conditions must be a table of condition names, got {value!r}")
             for name, sub in value.items():
-                if name not in CONDITIONS:
+                if name not in conditions() and not is_path(name):
                     raise ThresholdError(
-                        f"{path}: unknown condition {where}conditions.{name}; allowed: {', '.join(CONDITIONS)}"
+                        f"{path}: unknown condition {where}conditions.{name}; allowed: {', '.join(conditions())}, "
+                        "or a 'package.module:ConditionClass' a run names"
                     )
                 if not isinstance(sub, dict):
                     raise ThresholdError(f"{path}: {where}conditions.{name} must be a table")

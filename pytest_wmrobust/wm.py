@@ -64,14 +64,17 @@ def file_digest(path: Path) -> str:
 
 def load_model(spec: str, env: str, checkpoint: str | Path | None = None, device: str = "cpu") -> WorldModel:
     """The model behind ``--wm=spec`` for environment ``env`` (shipped weights unless ``checkpoint``)."""
-    module_name, _, factory_name = registry.model_factory(spec).partition(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as err:
-        raise ValueError(f"--wm={spec}: cannot import {module_name!r}: {err}") from None
-    factory = getattr(module, factory_name, None)
+    factory = registry.added("model", spec)
+    module_name, factory_name = "(a pytest_wmrobust_add_models hook)", spec
     if factory is None:
-        raise ValueError(f"--wm={spec}: module {module_name!r} has no {factory_name!r}")
+        module_name, _, factory_name = registry.model_factory(spec).partition(":")
+        try:
+            module = importlib.import_module(module_name)
+        except ImportError as err:
+            raise ValueError(f"--wm={spec}: cannot import {module_name!r}: {err}") from None
+        factory = getattr(module, factory_name, None)
+        if factory is None:
+            raise ValueError(f"--wm={spec}: module {module_name!r} has no {factory_name!r}")
     try:
         model = factory(env=env, checkpoint=None if checkpoint is None else Path(checkpoint), device=device)
     except CheckpointError:

@@ -40,10 +40,38 @@ TEMPORAL: tuple[str, ...] = tuple(n for n, t in _TYPES.items() if t.family == "t
 
 
 def _check_name(name: str) -> type[Condition]:
-    try:
+    """The condition class behind ``name``: one of the ten, or a user's (installed entry point or module path)."""
+    if not isinstance(name, str):
+        raise ValueError(f"unknown condition {name!r}; allowed: {', '.join(CONDITIONS)}")
+    if name in _TYPES:
         return _TYPES[name]
-    except (KeyError, TypeError):
-        raise ValueError(f"unknown condition {name!r}; allowed: {', '.join(CONDITIONS)}") from None
+    if name not in _EXTRA:
+        _EXTRA[name] = _import_condition(name)
+    return _EXTRA[name]
+
+
+_EXTRA: dict[str, type[Condition]] = {}  # users' conditions by the name a run gave them, imported once
+
+
+def _import_condition(name: str) -> type[Condition]:
+    import importlib
+
+    from .. import registry
+
+    kind = registry.added("condition", name)
+    source = "a pytest_wmrobust_add_conditions hook"
+    if kind is None:
+        source = registry.condition_source(name)  # ValueError for a name that is neither
+        module_name, _, attr = source.partition(":")
+        try:
+            kind = getattr(importlib.import_module(module_name), attr)
+        except (ImportError, AttributeError) as err:
+            raise ValueError(f"condition {name!r}: cannot load {source!r}: {err}") from None
+    if not (isinstance(kind, type) and issubclass(kind, (VisualCondition, TemporalCondition))):
+        raise ValueError(
+            f"condition {name!r}: {source!r} is {kind!r}, not a VisualCondition or TemporalCondition subclass"
+        )
+    return kind
 
 
 def make(name: str, **params: Any) -> Condition:
