@@ -95,12 +95,11 @@ def _tasks(value: str) -> int | tuple[int, ...]:
 
 def _conditions(value: str) -> tuple[str, ...]:
     names = tuple(v.strip() for v in value.split(",") if v.strip())
-    known = registry.conditions()
-    unknown = [n for n in names if n not in known and not registry.is_path(n)]
+    unknown = [n for n in names if not registry.is_condition(n)]
     if unknown or not names:
         raise ValueError(
             f"unknown condition(s) {', '.join(map(repr, unknown)) or repr(value)}; "
-            f"allowed: {', '.join(known)}, or 'package.module:ConditionClass'"
+            f"allowed: {', '.join(registry.conditions())}, 'package.module:ConditionClass', or visual+temporal"
         )
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:

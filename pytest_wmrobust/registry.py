@@ -96,6 +96,13 @@ def conditions() -> dict[str, str | None]:
     return {**dict.fromkeys(CONDITIONS), **{n: v for n, v in extra.items() if n not in CONDITIONS}}
 
 
+def is_condition(name: str) -> bool:
+    """Whether ``--wm-conditions`` accepts ``name``: a known name, a module path, or two of them as ``a+b``."""
+    known = conditions()
+    parts = name.split("+")
+    return len(parts) <= 2 and all(p in known or is_path(p) for p in parts)
+
+
 def condition_source(name: str) -> str:
     """The ``module:attr`` of a condition that is not built in (an installed name or a path); ``ValueError`` else."""
     extra = conditions().get(name)

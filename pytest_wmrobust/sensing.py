@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .degradations import Condition
+from .degradations.composed import Composed
 from .degradations.frames import check_frame
 from .degradations.temporal import TemporalCondition, TemporalEpisode
 from .degradations.visual import VisualCondition, VisualEpisode
@@ -72,6 +73,16 @@ class Exposure:
         }
 
 
+def _parts(condition: Condition | None) -> tuple[VisualCondition | None, TemporalCondition | None]:
+    """The visual and the temporal part of a condition (a composed condition has both)."""
+    if isinstance(condition, Composed):
+        return condition.visual, condition.temporal
+    return (
+        condition if isinstance(condition, VisualCondition) else None,
+        condition if isinstance(condition, TemporalCondition) else None,
+    )
+
+
 class SensingStream:
     """Feeds a planner the history windows it would see under ``condition`` (``None`` = clean)."""
 
@@ -96,9 +107,10 @@ class SensingStream:
         name = condition.name if condition is not None else "clean"
         self.seed = stable_seed(int(seed), name, task_id)
         self._visual: VisualEpisode | None = None
+        self._visual_part, temporal = _parts(condition)
         self._temporal: TemporalEpisode = TemporalEpisode(condition, self.seed)  # identity
-        if isinstance(condition, TemporalCondition):
-            self._temporal = condition.episode(self.seed)
+        if temporal is not None:
+            self._temporal = temporal.episode(self.seed)
             self._temporal.substitute((0,) * history, 0)  # validates history-dependent parameters now
         self._frames: list[np.ndarray] = []
         self._sensed: dict[int, np.ndarray] = {}  # visually degraded frames, made on first use
@@ -117,8 +129,8 @@ class SensingStream:
         check_frame(frame, shape)
         if (proprio is None) != (not self._proprio) and self._frames:
             raise ValueError("push proprio at every step or at none")
-        if self._visual is None and isinstance(self.condition, VisualCondition):
-            self._visual = self.condition.episode(self.seed, frame.shape)
+        if self._visual is None and self._visual_part is not None:
+            self._visual = self._visual_part.episode(self.seed, frame.shape)
         self._frames.append(frame.copy())
         if proprio is not None:
             self._proprio.append(np.asarray(proprio, np.float32).copy())

@@ -51,8 +51,24 @@ class Severity:
         return self.of({self.param: default})
 
 
-SEVERITIES: dict[str, Severity] = {
-    s.condition: s
+class _Table(dict[str, Severity]):
+    """The table below, and for any other condition (a user's, a composed one) a severity derived from its specs."""
+
+    def __missing__(self, name: str) -> Severity:
+        return derived(name)
+
+
+def derived(name: str) -> Severity:
+    """The severity of a condition the table does not name: its first parameter, from its neutral value (s=0) to
+    the end of its range farthest from it (s=1). For a composed condition that is its visual part's first parameter,
+    the temporal part held at its default."""
+    first = degradations.specs(name)[0]
+    far = first.high if abs(first.high - first.neutral) >= abs(first.low - first.neutral) else first.low
+    return Severity(name, first.name, first.neutral, far)
+
+
+SEVERITIES: dict[str, Severity] = _Table(
+    (s.condition, s)
     for s in (
         Severity("low_light", "gain", 1.0, 0.0),
         Severity("overexposure", "factor", 1.0, 10.0),
@@ -66,4 +82,4 @@ SEVERITIES: dict[str, Severity] = {
         Severity("delay_5", "steps", 0, 30),
         Severity("delay_10", "steps", 0, 30),
     )
-}
+)

@@ -112,12 +112,12 @@ def _check(table: Any, where: str, path: Path, level: str) -> None:
         if key == "fuzz":
             _check_examples(value, f"{where}fuzz", path)
         elif key == "conditions":
-            from .registry import conditions, is_path
+            from .registry import conditions, is_condition
 
             if not isinstance(value, dict):
                 raise ThresholdError(f"{path}: {where}conditions must be a table of condition names, got {value!r}")
             for name, sub in value.items():
-                if name not in conditions() and not is_path(name):
+                if not is_condition(name):
                     raise ThresholdError(
                         f"{path}: unknown condition {where}conditions.{name}; allowed: {', '.join(conditions())}, "
                         "or a 'package.module:ConditionClass' a run names"

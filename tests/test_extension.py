@@ -66,6 +66,15 @@ def test_a_condition_by_module_path_and_what_is_refused(installed):
         options._conditions("brighten")
 
 
+def test_added_and_composed_conditions_get_a_severity_from_their_specs(installed):
+    from pytest_wmrobust.severity import SEVERITIES
+
+    assert SEVERITIES["invert"].params(0.25) == {"amount": 0.25}  # neutral 0 -> the far end, 1
+    composed = SEVERITIES["invert+delay_5"]
+    assert (composed.param, composed.mild, composed.severe) == ("invert.amount", 0.0, 1.0)
+    assert SEVERITIES["delay_5"].severe == 30  # the table's own entries stay
+
+
 def test_a_package_cannot_shadow_a_built_in_name(installed):
     (installed / "wmrobust_extras-1.0.dist-info" / "entry_points.txt").write_text(
         "[pytest_wmrobust.models]\ndinowm = wmrobust_extras:small_dinowm\n"
@@ -85,7 +94,7 @@ def test_the_sensing_suite_runs_an_installed_model_on_an_installed_condition(pyt
         "no:cacheprovider",
         "--wm=smalldino",
         "--suite=sensing",
-        "--wm-conditions=invert,wmrobust_extras:Invert",
+        "--wm-conditions=invert,wmrobust_extras:Invert,invert+delay_5",
         "--wm-tasks=1",
         "--wm-profile=smoke",
         "--wm-report=out",
@@ -95,8 +104,11 @@ def test_the_sensing_suite_runs_an_installed_model_on_an_installed_condition(pyt
     assert report["model"]["spec"] == "smalldino"
     assert [r["condition"] for r in report["conditions"].values()] == [
         {"name": "invert", "family": "visual", "params": {"amount": 1.0}},
+        {"name": "invert+delay_5", "family": "composed", "params": {"invert.amount": 1.0, "delay_5.steps": 5}},
         {"name": "wmrobust_extras:Invert", "family": "visual", "params": {"amount": 1.0}},
     ]
+    both = report["conditions"]["invert+delay_5"]["per_task"][0]
+    assert both["degraded"]["exposure"]["kind"] == "stale" and both["d_repr"] > 0  # delayed, and inverted
     assert report["conditions"]["invert"]["per_task"][0]["d_repr"] > 0  # the frames were inverted
     assert report["transitions"]["smalldino"]["visual"]["conditions"] == ["invert", "wmrobust_extras:Invert"]
 

@@ -247,3 +247,42 @@ def test_bad_stream_inputs_are_clear():
     s = SensingStream(None, seed=0)
     with pytest.raises(ValueError, match="prefill: 5 frames but 4 proprioception rows"):
         s.prefill(tagged_frames(5), proprio(4))
+
+
+def test_a_composed_condition_is_its_visual_part_on_its_temporal_parts_records():
+    from pytest_wmrobust import degradations
+
+    both = degradations.make("low_light+delay_5", **{"low_light.gain": 0.5, "delay_5.steps": 10})
+    assert both.to_dict() == {
+        "name": "low_light+delay_5",
+        "family": "composed",
+        "params": {"low_light.gain": 0.5, "delay_5.steps": 10},
+    }
+    assert (both.visual, both.temporal) == (
+        degradations.make("low_light", gain=0.5),
+        degradations.make("delay_5", steps=10),
+    )
+    rng = np.random.default_rng(0)
+    frames = rng.integers(0, 256, (30, 8, 8, 3), dtype=np.uint8)
+    streams = {}
+    for cond in (both, both.visual, both.temporal):
+        s = SensingStream(cond, seed=0, history=3, frameskip=5)
+        s.prefill(frames)
+        streams[cond.name] = s.planning_window()
+    composed, dark, late = streams["low_light+delay_5"], streams["low_light"], streams["delay_5"]
+    assert composed.indices == late.indices != dark.indices  # which records: the temporal part's
+    visual = both.visual.episode(0, frames[0].shape)
+    assert np.array_equal(composed.frames, np.stack([visual.apply(frames[i], i - 29) for i in late.indices]))
+
+
+def test_a_composed_condition_is_one_visual_then_one_temporal():
+    from pytest_wmrobust import degradations
+
+    with pytest.raises(ValueError, match=r"one visual and one temporal condition, visual first \(delay_5 is temporal"):
+        degradations.make("delay_5+low_light")
+    with pytest.raises(ValueError, match=r"compose exactly two"):
+        degradations.make("low_light+delay_5+frame_loss")
+    with pytest.raises(
+        ValueError, match=r"low_light\+delay_5: unknown parameter\(s\) 'gain'; allowed: low_light.gain, delay_5.steps"
+    ):
+        degradations.make("low_light+delay_5", gain=0.5)  # parameters are named by part

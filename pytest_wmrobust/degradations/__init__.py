@@ -46,7 +46,15 @@ def _check_name(name: str) -> type[Condition]:
     if name in _TYPES:
         return _TYPES[name]
     if name not in _EXTRA:
-        _EXTRA[name] = _import_condition(name)
+        if "+" in name:
+            parts = name.split("+")
+            if len(parts) != 2 or not all(parts):
+                raise ValueError(f"condition {name!r}: compose exactly two, as visual+temporal (low_light+delay_5)")
+            from .composed import composed_type
+
+            _EXTRA[name] = composed_type(name, _check_name(parts[0]), _check_name(parts[1]))
+        else:
+            _EXTRA[name] = _import_condition(name)
     return _EXTRA[name]
 
 
