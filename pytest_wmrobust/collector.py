@@ -84,8 +84,10 @@ class Collector:
             self.checks.append(payload["check"])
         if "result" in payload:
             key = payload["check"]["key"]
+            first = key not in self.results  # each xdist worker sends a condition's result once: tell hooks once
             self.results[key] = payload["result"]
-            self.config.hook.pytest_wmrobust_condition_result(config=self.config, key=key, result=payload["result"])
+            if first:
+                self.config.hook.pytest_wmrobust_condition_result(config=self.config, key=key, result=payload["result"])
         if payload.get("frames"):
             self.frames[payload["check"]["key"]] = payload["frames"]
         for section, finding in payload.get("findings", []):

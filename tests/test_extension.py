@@ -85,10 +85,12 @@ def test_a_package_cannot_shadow_a_built_in_name(installed):
 
 
 @pytest.mark.slow
-def test_the_sensing_suite_runs_an_installed_model_on_an_installed_condition(pytester, checkpoint, run_follows_report):
+def test_the_sensing_suite_runs_an_installed_model_on_an_installed_condition(
+    pytester, monkeypatch, checkpoint, run_follows_report
+):
     site = install(pytester.path / "site")
-    pytester.monkeypatch.setenv("PYTHONPATH", str(site))
-    pytester.monkeypatch.setenv("WMROBUST_TEST_CHECKPOINT", str(checkpoint))
+    monkeypatch.setenv("PYTHONPATH", str(site))
+    monkeypatch.setenv("WMROBUST_TEST_CHECKPOINT", str(checkpoint))
     result = pytester.runpytest_subprocess(
         "-p",
         "no:cacheprovider",
@@ -149,11 +151,10 @@ def test_a_hook_cannot_take_a_built_in_name_or_add_a_non_callable():
 
 @pytest.mark.slow
 def test_a_conftest_adds_a_condition_and_a_model_sees_results_and_adds_to_the_report(
-    pytester, checkpoint, run_follows_report
+    pytester, monkeypatch, checkpoint, run_follows_report
 ):
-    pytester.syspathinsert(EXTRAS)
-    pytester.monkeypatch.setenv("PYTHONPATH", str(EXTRAS))
-    pytester.monkeypatch.setenv("WMROBUST_TEST_CHECKPOINT", str(checkpoint))
+    monkeypatch.setenv("PYTHONPATH", str(EXTRAS))
+    monkeypatch.setenv("WMROBUST_TEST_CHECKPOINT", str(checkpoint))
     pytester.makeconftest(CONFTEST)
     result = pytester.runpytest_subprocess(
         "-p",

@@ -74,15 +74,16 @@ def test_the_training_commands_end_to_end_on_a_tiny_dataset(tmp_path):
     from pytest_wmrobust.wm import load_model
 
     data = collect("scene-drawer", 4, tmp_path / "data", seed=0, noise=0.1, workers=1, max_steps=60, image_size=32)
-    common = ["--data", str(data), "--batch", "4", "--precision", "fp32"]
-    dinowm_train.main(["encoder", *common, "--run", str(tmp_path / "d"), "--steps", "2"])
-    dinowm_train.main(["predictor", *common, "--run", str(tmp_path / "d"), "--steps", "2", "--rollout", "5"])
-    dinowm_train.main(["export", *common, "--run", str(tmp_path / "d"), "--out", str(tmp_path / "d.pt")])
-    lewm_train.main(["fit", *common, "--run", str(tmp_path / "l"), "--steps", "2"])
-    lewm_train.main(["export", *common, "--run", str(tmp_path / "l"), "--out", str(tmp_path / "l.pt")])
-    for spec, path in (("dinowm", tmp_path / "d.pt"), ("lewm", tmp_path / "l.pt")):
+    common = ["--data", str(data), "--batch", "4"]
+    bf16, fp32 = [*common, "--precision", "bf16"], [*common, "--precision", "fp32"]  # bf16 autocast runs on any CPU
+    dinowm_train.main(["encoder", *bf16, "--run", str(tmp_path / "d"), "--steps", "2"])
+    dinowm_train.main(["predictor", *bf16, "--run", str(tmp_path / "d"), "--steps", "2", "--rollout", "5"])
+    dinowm_train.main(["export", *bf16, "--run", str(tmp_path / "d"), "--out", str(tmp_path / "d.pt")])
+    lewm_train.main(["fit", *fp32, "--run", str(tmp_path / "l"), "--steps", "2"])
+    lewm_train.main(["export", *fp32, "--run", str(tmp_path / "l"), "--out", str(tmp_path / "l.pt")])
+    for spec, path, precision in (("dinowm", tmp_path / "d.pt", "bf16"), ("lewm", tmp_path / "l.pt", "fp32")):
         model = load_model(spec, "scene-drawer", path)
         assert (model.cfg.image_size, model.cfg.patch, model.cfg.tokens) == (32, 8, 16)
         training = model.provenance["training"]
-        assert all(s["precision"] == "fp32" and s["parts"] == 1 for s in training.values())
+        assert all(s["precision"] == precision and s["parts"] == 1 for s in training.values())
         assert "--image-size 32" in model.provenance["data_command"]

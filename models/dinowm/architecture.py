@@ -171,7 +171,8 @@ class MAEDecoder(nn.Module):
     def forward(self, latents: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
         b = latents.shape[0]
         x = self.mask_token.expand(b, self.cfg.tokens, -1).clone()
-        x.scatter_(1, keep[..., None].expand(-1, -1, x.shape[-1]), self.inp(latents))
+        visible = self.inp(latents)  # bf16 under autocast: the scatter needs one dtype
+        x = x.to(visible.dtype).scatter_(1, keep[..., None].expand(-1, -1, x.shape[-1]), visible)
         x = x + self.pos
         for block in self.blocks:
             x = block(x)

@@ -7,6 +7,7 @@ Installed for a test by writing a ``dist-info`` folder whose ``entry_points.txt`
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import numpy as np
 
@@ -29,4 +30,4 @@ def small_dinowm(env: str, checkpoint=None, device: str = "cpu"):
     """A user's model factory: the shipped DINO-WM loader, on the weights ``WMROBUST_TEST_CHECKPOINT`` names."""
     from pytest_wmrobust.models.dinowm import load
 
-    return load(env, checkpoint or os.environ["WMROBUST_TEST_CHECKPOINT"], device)
+    return load(env, checkpoint or Path(os.environ["WMROBUST_TEST_CHECKPOINT"]), device)
