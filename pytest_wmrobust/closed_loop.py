@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from .degradations import Condition
-from .planning import CEMPlanner, Plan
+from .planning import CEMPlanner, Plan, Planner
 from .seeding import stable_seed
 from .sensing import SensingStream, Window
 from .tasks import Task, TaskSet
@@ -88,7 +88,7 @@ def planning_seed(run_seed: int, task: Task, call: int) -> int:
 class Agent:
     """A world model, its planner and the goal encoding for one environment."""
 
-    def __init__(self, env: ManipEnv, model: WorldModel, planner: CEMPlanner) -> None:
+    def __init__(self, env: ManipEnv, model: WorldModel, planner: Planner) -> None:
         self.env, self.model, self.planner = env, model, planner
 
     def render(self, state: EnvState) -> tuple[np.ndarray, np.ndarray]:
@@ -140,7 +140,7 @@ class Agent:
         stream, log = self.start(task, condition, run_seed)
         name = condition.name if condition is not None else "clean"
         ep = Episode(task.id, name, False, None, float("nan"), 0, 0)
-        execute = self.planner.settings.execute
+        execute = self.planner.execute
         while ep.steps < taskset.budget and not ep.success:
             window = stream.planning_window()
             past = self.past_actions(window, log)

@@ -107,6 +107,12 @@ def _conditions(value: str) -> tuple[str, ...]:
     return names
 
 
+def _planner(value: str) -> str:
+    if value != "cem" and not registry.is_path(value):
+        raise ValueError(f"unknown planner {value!r}; allowed: cem, or 'package.module:factory' for your own")
+    return value
+
+
 def _device(value: str) -> str:
     """``cpu``, ``cuda``, ``cuda:N``, ``cuda:*`` or ``mps``: checked for form here, for presence when the run starts."""
     kind, _, index = value.partition(":")
@@ -166,6 +172,14 @@ OPTIONS: tuple[Option, ...] = (
         "planner profile: paper (300x30, default), cpu (300x10) or smoke (plumbing only)",
         _choice("planner profile", ("paper", "cpu", "smoke")),
         default="paper",
+        metavar="NAME",
+    ),
+    Option(
+        "--wm-planner",
+        "wm_planner",
+        "the planner: cem (the paper's CEM, default) or package.module:factory for your own (see planning.Planner)",
+        _planner,
+        default="cem",
         metavar="NAME",
     ),
     Option(

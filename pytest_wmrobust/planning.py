@@ -12,6 +12,7 @@ degraded runs of a task draw the same candidates.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import torch
@@ -59,6 +60,29 @@ class Plan:
     candidates: torch.Tensor  # the iteration-0 candidate set (samples, horizon, A)
 
 
+@runtime_checkable
+class Planner(Protocol):
+    """What the closed loop and Stages 1-3 need from a planner; CEM (:class:`CEMPlanner`) is the paper's.
+
+    ``plan`` returns the action blocks to execute and the fixed candidate set Stage 3 ranks (``Plan.candidates``,
+    the same for a clean and a degraded call of one seed); ``score`` gives each candidate's cost from a context.
+    A user's planner is named with ``--wm-planner=package.module:factory``, ``factory(model, settings)`` getting
+    the world model and the ``--wm-profile``'s :class:`CEMSettings` (horizon, samples, execute, ...).
+    """
+
+    execute: int  # model steps executed before replanning
+
+    def describe(self) -> dict:
+        """Its settings, recorded in reports and compared by the release gate."""
+        ...
+
+    def plan(self, context: torch.Tensor, past_actions: torch.Tensor, goal: torch.Tensor, seed: int) -> Plan: ...
+
+    def score(
+        self, context: torch.Tensor, past_actions: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor
+    ) -> torch.Tensor: ...
+
+
 class CEMPlanner:
     """Cross-entropy-method planner for any :class:`~pytest_wmrobust.wm.WorldModel`."""
 
@@ -66,6 +90,11 @@ class CEMPlanner:
         self.model = model
         self.settings = settings
         self.block = model.frameskip * model.env_action_dim
+        self.execute = settings.execute
+
+    def describe(self) -> dict:
+        """The CEM settings (the report's ``planner``)."""
+        return self.settings.to_dict()
 
     def candidates(self, seed: int) -> torch.Tensor:
         """The iteration-0 candidate set of the call seeded by ``seed`` (Stage 3 scores these)."""
@@ -105,3 +134,23 @@ class CEMPlanner:
         cand = torch.randn(s.samples, s.horizon, self.block, generator=gen) * s.init_std
         cand[0] = 0.0  # the iteration-0 mean
         return cand
+
+
+def make_planner(spec: str, model: WorldModel, settings: CEMSettings) -> Planner:
+    """The planner ``--wm-planner=spec`` names: ``cem`` (the paper's), or ``package.module:factory``."""
+    if spec == "cem":
+        return CEMPlanner(model, settings)
+    import importlib
+
+    module_name, _, name = spec.partition(":")
+    try:
+        factory = getattr(importlib.import_module(module_name), name)
+    except (ImportError, AttributeError) as err:
+        raise ValueError(f"--wm-planner={spec}: cannot load it: {err}") from None
+    planner = factory(model, settings)
+    if not isinstance(planner, Planner):
+        raise ValueError(
+            f"--wm-planner={spec}: the factory returned {type(planner).__name__}, which lacks the Planner protocol's "
+            "execute, describe, plan or score"
+        )
+    return planner

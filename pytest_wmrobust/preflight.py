@@ -87,8 +87,9 @@ def device(spec: str) -> None:
 
 
 def models(settings: RunSettings) -> dict[str, str]:
-    """Load every model of the run once (on the CPU), so a bad factory, checkpoint or precision fails now;
+    """Load every model of the run once (on the CPU), so a bad factory, checkpoint, precision or planner fails now;
     returns each spec's resolved precision (``precision.resolve``: what its sessions will record)."""
+    from .planning import PROFILES, make_planner
     from .precision import resolve
     from .wm import CheckpointError, load_model
 
@@ -97,6 +98,7 @@ def models(settings: RunSettings) -> dict[str, str]:
         try:
             model = load_model(spec, settings.env, settings.checkpoint, "cpu")
             precisions[spec] = resolve(settings.precision, model, settings.device)
+            make_planner(settings.planner, model, PROFILES[settings.profile])  # a bad planner fails now too
         except (CheckpointError, ValueError) as err:
             raise PreflightError(str(err)) from None
     return precisions
@@ -190,7 +192,7 @@ def baseline_identity(settings: RunSettings, taskset: TaskSet, numerics: dict, b
     known = {
         "env": settings.env,
         "seed": settings.seed,
-        "planner": PROFILES[settings.profile].to_dict(),
+        **({"planner": PROFILES[settings.profile].to_dict()} if settings.planner == "cem" else {}),
         "taskset": {"version": taskset.version, "tasks": tasks},
         "numerics": numerics,
     }

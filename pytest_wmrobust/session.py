@@ -111,7 +111,7 @@ class WmSession:
 
         from . import precision
         from .closed_loop import Agent
-        from .planning import PROFILES, CEMPlanner
+        from .planning import PROFILES, make_planner
         from .wm import load_model
 
         torch.set_num_threads(self.settings.threads)
@@ -121,7 +121,7 @@ class WmSession:
         model = load_model(self.model, self.settings.env, self.settings.checkpoint, device)
         self.precision = precision.resolve(self.settings.precision, model, spec)
         precision.apply(model, self.precision)
-        return Agent(self.env, model, CEMPlanner(model, PROFILES[self.settings.profile]))
+        return Agent(self.env, model, make_planner(self.settings.planner, model, PROFILES[self.settings.profile]))
 
     @cached_property
     def clean_cache(self) -> RunCache:
@@ -168,7 +168,7 @@ class WmSession:
             "env": self.settings.env,
             "taskset_version": self.taskset.version,
             "seed": self.settings.seed,
-            "planner": self.agent.planner.settings.to_dict(),
+            "planner": self.agent.planner.describe(),
             "numerics": self.numerics,
             "distance": getattr(model, "distance_doc", "the model's own distance() (its planner cost)"),
         }

@@ -21,6 +21,7 @@ class RunSettings:
     tasks: int | tuple[int, ...] | None = None  # the first N tasks, or these task numbers
     conditions: tuple[str, ...] = ()
     profile: str = "paper"
+    planner: str = "cem"  # --wm-planner: cem or a user's package.module:factory
     render: str = "fast"  # --wm-render: the envs.RENDERS settings every frame of the run is rendered with
     precision: str = "auto"  # --wm-precision as asked; each session resolves it for its model (``precision``)
     checkpoint: str | None = None
@@ -73,6 +74,7 @@ class RunSettings:
             tasks=v["wm_tasks"],
             conditions=v["wm_conditions"] or (),
             profile=v["wm_profile"],
+            planner=v["wm_planner"],
             render=v["wm_render"],
             precision=v["wm_precision"],
             checkpoint=v["wm_checkpoint"],

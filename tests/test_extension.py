@@ -175,3 +175,40 @@ def test_a_conftest_adds_a_condition_and_a_model_sees_results_and_adds_to_the_re
     assert json.loads((pytester.path / "seen.json").read_text()) == ["negative"]  # seen once, on the controller
     assert report["extensions"] == {"my_summary": {"conditions": ["negative"], "seen": ["negative"]}}
     assert "## my_summary" in (pytester.path / "out" / "report.md").read_text()
+
+
+def test_a_planner_by_path_and_what_is_refused(monkeypatch):
+    from pytest_wmrobust.planning import PROFILES, Planner, make_planner
+    from pytest_wmrobust.wm import load_model
+
+    monkeypatch.syspath_prepend(str(EXTRAS))
+    model = load_model("dinowm", "scene-drawer")
+    planner = make_planner("wmrobust_extras:RandomShooting", model, PROFILES["smoke"])
+    assert isinstance(planner, Planner) and planner.describe()["name"] == "random-shooting"
+    assert isinstance(make_planner("cem", model, PROFILES["smoke"]), Planner)
+    with pytest.raises(ValueError, match=r"--wm-planner=wmrobust_extras:not_a_planner: the factory returned object"):
+        make_planner("wmrobust_extras:not_a_planner", model, PROFILES["smoke"])
+    with pytest.raises(ValueError, match=r"unknown planner 'mppi'; allowed: cem, or 'package.module:factory'"):
+        options._planner("mppi")
+
+
+@pytest.mark.slow
+def test_the_sensing_suite_runs_a_users_planner(pytester, monkeypatch, checkpoint, run_follows_report):
+    monkeypatch.setenv("PYTHONPATH", str(EXTRAS))
+    result = pytester.runpytest_subprocess(
+        "-p",
+        "no:cacheprovider",
+        "--wm=dinowm",
+        f"--wm-checkpoint={checkpoint}",
+        "--suite=sensing",
+        "--wm-planner=wmrobust_extras:RandomShooting",
+        "--wm-conditions=low_light",
+        "--wm-tasks=1",
+        "--wm-profile=smoke",
+        "--wm-report=out",
+    )
+    report = json.loads((pytester.path / "out" / "report.json").read_text())
+    run_follows_report(result, report)
+    assert report["planner"] == {"name": "random-shooting", "samples": 32, "horizon": 5}
+    row = report["conditions"]["low_light"]["per_task"][0]
+    assert 1 <= row["clean_winner_rank"] <= 32  # Stage 3 ranked the planner's own 32 candidates

@@ -31,3 +31,33 @@ def small_dinowm(env: str, checkpoint=None, device: str = "cpu"):
     from pytest_wmrobust.models.dinowm import load
 
     return load(env, checkpoint or Path(os.environ["WMROBUST_TEST_CHECKPOINT"]), device)
+
+
+class RandomShooting:
+    """A user's planner: one round of ``samples`` random sequences, the cheapest wins (no refinement)."""
+
+    def __init__(self, model, settings) -> None:
+        self.model, self.settings, self.execute = model, settings, settings.execute
+        self.block = model.frameskip * model.env_action_dim
+
+    def describe(self) -> dict:
+        return {"name": "random-shooting", "samples": self.settings.samples, "horizon": self.settings.horizon}
+
+    def score(self, context, past_actions, goal, candidates):
+        predicted = self.model.rollout(context, past_actions, candidates)
+        return self.model.distance(predicted[:, -1], goal.reshape(1, -1))
+
+    def plan(self, context, past_actions, goal, seed):
+        import torch
+
+        from pytest_wmrobust.planning import Plan
+
+        gen = torch.Generator().manual_seed(int(seed) % (2**63))
+        candidates = torch.randn(self.settings.samples, self.settings.horizon, self.block, generator=gen)
+        costs = self.score(context, past_actions, goal, candidates)
+        best = int(costs.argmin())
+        return Plan(actions=candidates[best].numpy().copy(), cost=float(costs[best]), candidates=candidates)
+
+
+def not_a_planner(model, settings):
+    return object()
