@@ -31,6 +31,14 @@ def install(site: Path) -> Path:
     return site
 
 
+def run_suite(pytester, *args):
+    """The sensing suite on one task with the smoke planner, its report in ``out/``: (result, report)."""
+    result = pytester.runpytest_subprocess(
+        "-p", "no:cacheprovider", "--suite=sensing", "--wm-tasks=1", "--wm-profile=smoke", "--wm-report=out", *args
+    )
+    return result, json.loads((pytester.path / "out" / "report.json").read_text())
+
+
 @pytest.fixture
 def installed(tmp_path, monkeypatch):
     site = install(tmp_path / "site")
@@ -91,17 +99,9 @@ def test_the_sensing_suite_runs_an_installed_model_on_an_installed_condition(
     site = install(pytester.path / "site")
     monkeypatch.setenv("PYTHONPATH", str(site))
     monkeypatch.setenv("WMROBUST_TEST_CHECKPOINT", str(checkpoint))
-    result = pytester.runpytest_subprocess(
-        "-p",
-        "no:cacheprovider",
-        "--wm=smalldino",
-        "--suite=sensing",
-        "--wm-conditions=invert,wmrobust_extras:Invert,invert+delay_5",
-        "--wm-tasks=1",
-        "--wm-profile=smoke",
-        "--wm-report=out",
+    result, report = run_suite(
+        pytester, "--wm=smalldino", "--wm-conditions=invert,wmrobust_extras:Invert,invert+delay_5"
     )
-    report = json.loads((pytester.path / "out" / "report.json").read_text())
     run_follows_report(result, report)
     assert report["model"]["spec"] == "smalldino"
     assert [r["condition"] for r in report["conditions"].values()] == [
@@ -156,19 +156,7 @@ def test_a_conftest_adds_a_condition_and_a_model_sees_results_and_adds_to_the_re
     monkeypatch.setenv("PYTHONPATH", str(EXTRAS))
     monkeypatch.setenv("WMROBUST_TEST_CHECKPOINT", str(checkpoint))
     pytester.makeconftest(CONFTEST)
-    result = pytester.runpytest_subprocess(
-        "-p",
-        "no:cacheprovider",
-        "--wm=mydino",
-        "--suite=sensing",
-        "--wm-conditions=negative",
-        "--wm-tasks=1",
-        "--wm-profile=smoke",
-        "--wm-report=out",
-        "-n",
-        "2",
-    )
-    report = json.loads((pytester.path / "out" / "report.json").read_text())
+    result, report = run_suite(pytester, "--wm=mydino", "--wm-conditions=negative", "-n", "2")
     run_follows_report(result, report)
     assert report["model"]["spec"] == "mydino"
     assert report["conditions"]["negative"]["condition"]["family"] == "visual"
@@ -195,19 +183,13 @@ def test_a_planner_by_path_and_what_is_refused(monkeypatch):
 @pytest.mark.slow
 def test_the_sensing_suite_runs_a_users_planner(pytester, monkeypatch, checkpoint, run_follows_report):
     monkeypatch.setenv("PYTHONPATH", str(EXTRAS))
-    result = pytester.runpytest_subprocess(
-        "-p",
-        "no:cacheprovider",
+    result, report = run_suite(
+        pytester,
         "--wm=dinowm",
         f"--wm-checkpoint={checkpoint}",
-        "--suite=sensing",
         "--wm-planner=wmrobust_extras:RandomShooting",
         "--wm-conditions=low_light",
-        "--wm-tasks=1",
-        "--wm-profile=smoke",
-        "--wm-report=out",
     )
-    report = json.loads((pytester.path / "out" / "report.json").read_text())
     run_follows_report(result, report)
     assert report["planner"] == {"name": "random-shooting", "samples": 32, "horizon": 5}
     row = report["conditions"]["low_light"]["per_task"][0]

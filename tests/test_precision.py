@@ -15,6 +15,7 @@ class Fp32Only:
     """A user's model without ``compute_in``."""
 
     name = "mine"
+    frameskip, env_action_dim = 5, 5
 
 
 @pytest.fixture(scope="module")
