@@ -11,7 +11,7 @@ from ogbench.manipspace.envs.cube_env import CubeEnv as _OGBenchCubeEnv
 from ogbench.manipspace.oracles.markov.cube_markov import CubeMarkovOracle
 from ogbench.manipspace.oracles.plan.cube_plan import CubePlanOracle
 
-from .manip_env import CAMERA_SIZE, ManipEnv
+from .manip_env import ManipEnv
 from .render_settings import RenderSettings, RenderSettingsMixin
 
 CUBE_REST_Z = 0.02  # cube centre height when resting on the table
@@ -30,15 +30,7 @@ class CubeEnv(ManipEnv):
     name = "cube"
 
     def __init__(self, render_settings: RenderSettings, seed: int = 0) -> None:
-        env = _Cube(
-            env_type="single",
-            ob_type="pixels",
-            width=CAMERA_SIZE,
-            height=CAMERA_SIZE,
-            visualize_info=False,
-            render_settings=render_settings,
-        )
-        super().__init__(env, seed)
+        super().__init__(self._pixels_env(_Cube, "single", render_settings), seed)
 
     def _sample_task_info(self, rng: np.random.Generator) -> dict[str, Any]:
         init = rng.uniform(*self._env._object_sampling_bounds)

@@ -39,6 +39,18 @@ class ManipEnv(ABC):
     action_dim = ACTION_DIM
     proprio_dim = 6
 
+    @staticmethod
+    def _pixels_env(ogbench_type: type, env_type: str, render_settings: Any) -> Any:
+        """OGBench's ``ogbench_type`` env as every task here renders it: pixels at the camera size, no info overlay."""
+        return ogbench_type(
+            env_type=env_type,
+            ob_type="pixels",
+            width=CAMERA_SIZE,
+            height=CAMERA_SIZE,
+            visualize_info=False,
+            render_settings=render_settings,
+        )
+
     def __init__(self, ogbench_env: Any, seed: int = 0) -> None:
         self._env = ogbench_env
         # Close the GL context before interpreter teardown (MuJoCo's own __del__ can fail then).

@@ -10,7 +10,7 @@ from ogbench.manipspace.envs.scene_env import SceneEnv
 from ogbench.manipspace.oracles.markov.drawer_markov import DrawerMarkovOracle
 from ogbench.manipspace.oracles.plan.drawer_plan import DrawerPlanOracle
 
-from .manip_env import CAMERA_SIZE, ManipEnv
+from .manip_env import ManipEnv
 from .render_settings import RenderSettings, RenderSettingsMixin
 from .state import EnvState
 
@@ -32,15 +32,7 @@ class SceneDrawerEnv(ManipEnv):
     name = "scene-drawer"
 
     def __init__(self, render_settings: RenderSettings, seed: int = 0) -> None:
-        env = _Scene(
-            env_type="scene",
-            ob_type="pixels",
-            width=CAMERA_SIZE,
-            height=CAMERA_SIZE,
-            visualize_info=False,
-            render_settings=render_settings,
-        )
-        super().__init__(env, seed)
+        super().__init__(self._pixels_env(_Scene, "scene", render_settings), seed)
 
     def _sample_task_info(self, rng: np.random.Generator) -> dict[str, Any]:
         start, goal = (DRAWER_OPEN, DRAWER_CLOSED) if rng.random() < 0.5 else (DRAWER_CLOSED, DRAWER_OPEN)
