@@ -28,6 +28,7 @@ import numpy as np
 
 from .atomic import write_bytes_atomic, write_text_atomic
 from .progress import Progress
+from .registry import ENVS
 from .seeding import stable_seed
 
 if TYPE_CHECKING:  # the envs import mujoco
@@ -280,7 +281,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m pytest_wmrobust.data", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     c = sub.add_parser("collect", help="collect noisy oracle episodes")
-    c.add_argument("--env", required=True, choices=("scene-drawer", "cube"))
+    c.add_argument("--env", required=True, choices=ENVS)
     c.add_argument("--episodes", type=int, required=True)
     c.add_argument("--out", type=Path, required=True)
     c.add_argument("--seed", type=int, default=0)

@@ -35,6 +35,7 @@ def test_unknown_render_is_a_usage_error(pytester, args, ini, message):
 
 def test_render_names_and_settings_agree():
     assert tuple(envs.RENDERS) == registry.RENDERS
+    assert envs.ENV_NAMES == registry.ENVS  # the env names option parsing knows are the envs there are
     assert envs.RENDERS["fast"] is envs.FAST and envs.RENDERS["ogbench"] is envs.OGBENCH_DEFAULT
     with pytest.raises(ValueError, match="unknown render 'pretty'; allowed: fast, ogbench"):
         stack.simulator("pretty")

@@ -12,8 +12,8 @@ from .gl_backend import RenderBackendError, select_backend
 select_backend()
 
 _LAZY = {
-    "ENV_NAMES": "registry",
-    "make": "registry",
+    "ENV_NAMES": "factory",
+    "make": "factory",
     "ManipEnv": "manip_env",
     "OracleDriver": "oracle",
     "FAST": "render_settings",

@@ -9,7 +9,7 @@ from .render_settings import FAST, RenderSettings
 from .scene_drawer import SceneDrawerEnv
 
 ENVS: dict[str, type[ManipEnv]] = {SceneDrawerEnv.name: SceneDrawerEnv, CubeEnv.name: CubeEnv}
-ENV_NAMES = tuple(ENVS)
+ENV_NAMES = tuple(ENVS)  # ``registry.ENVS``, which option parsing reads without importing mujoco (checked in tests)
 
 
 def make(name: str, render_settings: RenderSettings = FAST, seed: int = 0) -> ManipEnv:
