@@ -47,7 +47,7 @@ def pytest_configure(config: pytest.Config) -> None:
         return
     from . import fuzz_profiles, thresholds
     from .collector import Collector
-    from .fixtures import conditions, frontier, fuzz, run
+    from .fixtures import conditions, frontier, fuzz, wm_fixture
     from .run_state import RUN, RunState
 
     try:
@@ -59,7 +59,7 @@ def pytest_configure(config: pytest.Config) -> None:
     config.stash[SETTINGS] = settings
     config.stash[RUN.state] = state = RunState(settings, table, gate, drift)
     config.pluginmanager.register(conditions, "wmrobust-conditions")
-    config.pluginmanager.register(run, "wmrobust-run")
+    config.pluginmanager.register(wm_fixture, "wmrobust-wm")
     config.pluginmanager.register(fuzz, "wmrobust-fuzz")
     config.pluginmanager.register(frontier, "wmrobust-frontier")
     fuzz_profiles.register(settings.fuzz_profile, settings.cache_dir)

@@ -88,7 +88,7 @@ def set_lr(opt: torch.optim.Optimizer, lr: float) -> None:
         group["lr"] = lr
 
 
-class Run:
+class RunFolder:
     """A training run folder: resumable state, loss log and a progress line."""
 
     def __init__(self, root: str | Path) -> None:
@@ -135,7 +135,7 @@ def autocast(precision: str) -> torch.autocast | nullcontext:
 
 
 def fit(
-    run: Run,
+    run: RunFolder,
     stage: str,
     steps: int,
     modules: dict[str, nn.Module],

@@ -12,7 +12,7 @@ distance for the first action and for the whole sequence.
 import pytest
 
 from pytest_wmrobust import checks
-from pytest_wmrobust.fixtures.run import WmFixture
+from pytest_wmrobust.fixtures.wm_fixture import WmFixture
 
 CONDITIONS = ("delay_5", "delay_10")
 

@@ -7,7 +7,7 @@ the user's ``[tool.wmrobust]`` table or the shipped defaults, through one
 """
 
 from pytest_wmrobust import checks
-from pytest_wmrobust.fixtures.run import WmFixture
+from pytest_wmrobust.fixtures.wm_fixture import WmFixture
 
 
 def test_representation_shift(condition: str, wm: WmFixture) -> None:

@@ -9,7 +9,7 @@ import pytest
 import torch
 from torch import nn
 
-from pytest_wmrobust.training import Run, fit
+from pytest_wmrobust.training import RunFolder, fit
 
 
 def tiny(seed: int = 0) -> nn.Module:
@@ -17,7 +17,7 @@ def tiny(seed: int = 0) -> nn.Module:
     return nn.Sequential(nn.Linear(4, 16), nn.Dropout(0.5), nn.Linear(16, 1))  # dropout: the loop's random state
 
 
-def train(run: Run, model: nn.Module, steps: int, stop_at: int | None = None) -> dict:
+def train(run: RunFolder, model: nn.Module, steps: int, stop_at: int | None = None) -> dict:
     opt = torch.optim.AdamW(model.parameters(), lr=1e-2)
     x = torch.randn(32, 4, generator=torch.Generator().manual_seed(1))
 
@@ -33,13 +33,13 @@ def train(run: Run, model: nn.Module, steps: int, stop_at: int | None = None) ->
 def test_a_run_in_parts_ends_with_the_weights_of_a_run_in_one(tmp_path):
     straight = tiny()
     torch.manual_seed(123)
-    train(Run(tmp_path / "a"), straight, 9)
+    train(RunFolder(tmp_path / "a"), straight, 9)
     first, second = tiny(), tiny(seed=5)  # the second process starts from other weights: they come from the state
     torch.manual_seed(123)
     with pytest.raises(KeyboardInterrupt):
-        train(Run(tmp_path / "b"), first, 9, stop_at=7)  # saved at step 6, lost step 7
+        train(RunFolder(tmp_path / "b"), first, 9, stop_at=7)  # saved at step 6, lost step 7
     torch.manual_seed(999)  # another process: its own random state, which the resume replaces
-    state = train(Run(tmp_path / "b"), second, 9)
+    state = train(RunFolder(tmp_path / "b"), second, 9)
     for a, b in zip(straight.state_dict().values(), state["m"].values(), strict=True):
         assert torch.equal(a, b)
     assert state["step"] == 9 and state["parts"] == 2 and state["seconds"] > 0 and state["precision"] == "fp32"
@@ -48,7 +48,7 @@ def test_a_run_in_parts_ends_with_the_weights_of_a_run_in_one(tmp_path):
 
 
 def test_resuming_in_another_precision_is_refused(tmp_path):
-    run = Run(tmp_path / "r")
+    run = RunFolder(tmp_path / "r")
     train(run, tiny(), 3)
     opt = torch.optim.AdamW(tiny().parameters())
     with pytest.raises(SystemExit, match="trained in fp32 so far; resume it in fp32"):
@@ -59,7 +59,7 @@ def test_bf16_training_steps_and_records_its_precision(tmp_path):
     model = tiny()
     opt = torch.optim.AdamW(model.parameters(), lr=1e-2)
     x = torch.randn(32, 4)
-    state = fit(Run(tmp_path / "p"), "s", 3, {"m": model}, opt, lambda s: model(x).pow(2).mean(), dict, lr=1e-2,
+    state = fit(RunFolder(tmp_path / "p"), "s", 3, {"m": model}, opt, lambda s: model(x).pow(2).mean(), dict, lr=1e-2,
                 warmup=1, precision="bf16", every=3)  # fmt: skip
     assert state["precision"] == "bf16" and next(model.parameters()).dtype == torch.float32  # autocast, fp32 weights
 

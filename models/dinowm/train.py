@@ -24,7 +24,15 @@ import torch
 import torch.nn.functional as F
 
 from pytest_wmrobust.data import Dataset, Episode
-from pytest_wmrobust.training import Run, Windows, fit, normalisation, provenance, resolve_precision, write_provenance
+from pytest_wmrobust.training import (
+    RunFolder,
+    Windows,
+    fit,
+    normalisation,
+    provenance,
+    resolve_precision,
+    write_provenance,
+)
 
 from ..pixels import to_images
 from .architecture import DINOV2_VITS14, DinoWMConfig, MAEDecoder, PatchEncoder, mae_loss
@@ -36,7 +44,7 @@ if TYPE_CHECKING:
 
 
 def train_encoder(
-    data: Dataset, run: Run, cfg: DinoWMConfig, steps: int, batch: int, lr: float, precision: str
+    data: Dataset, run: RunFolder, cfg: DinoWMConfig, steps: int, batch: int, lr: float, precision: str
 ) -> None:
     train_names, val_names = data.split()
     train = np.concatenate([ep.frames for ep in data.load(train_names)])
@@ -67,7 +75,7 @@ def train_encoder(
     )
 
 
-def import_dinov2(run: Run, path: Path, cfg: DinoWMConfig) -> None:
+def import_dinov2(run: RunFolder, path: Path, cfg: DinoWMConfig) -> None:
     """DINO-WM's own encoder: a user's DINOv2 ViT-S/14 weights, checked and stored as the run's frozen encoder."""
     from .dinov2 import DinoV2Config, load_dinov2
 
@@ -122,7 +130,7 @@ def predictor_loss(
 
 
 def train_predictor(
-    data: Dataset, run: Run, cfg: DinoWMConfig, steps: int, batch: int, lr: float, rollout: int, precision: str
+    data: Dataset, run: RunFolder, cfg: DinoWMConfig, steps: int, batch: int, lr: float, rollout: int, precision: str
 ) -> None:
     enc_state = run.load("encoder")
     if enc_state is None:
@@ -163,7 +171,9 @@ def train_predictor(
     )
 
 
-def export(data: Dataset, run: Run, cfg: DinoWMConfig, out: Path, argv: list[str], evaluation: Path | None) -> None:
+def export(
+    data: Dataset, run: RunFolder, cfg: DinoWMConfig, out: Path, argv: list[str], evaluation: Path | None
+) -> None:
     enc, pred = run.load("encoder"), run.load("predictor")
     if enc is None or pred is None:
         raise SystemExit(f"{run.root}: train both stages before export")
@@ -227,7 +237,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     precision = resolve_precision(args.precision)
-    data, run = Dataset(args.data), Run(args.run)
+    data, run = Dataset(args.data), RunFolder(args.run)
     proprio_dim = int(data.load(data.names[:1])[0].proprio.shape[1])
     if args.stage == "encoder":
         if args.dinov2 is not None:

@@ -21,7 +21,15 @@ import torch
 import torch.nn.functional as F
 
 from pytest_wmrobust.data import Dataset
-from pytest_wmrobust.training import Run, Windows, fit, normalisation, provenance, resolve_precision, write_provenance
+from pytest_wmrobust.training import (
+    RunFolder,
+    Windows,
+    fit,
+    normalisation,
+    provenance,
+    resolve_precision,
+    write_provenance,
+)
 
 from .architecture import LeWMConfig, sigreg
 from .checkpoint import save_checkpoint
@@ -47,7 +55,7 @@ def losses(
 
 
 def train(
-    data: Dataset, run: Run, cfg: LeWMConfig, steps: int, batch: int, lr: float, rollout: int, precision: str
+    data: Dataset, run: RunFolder, cfg: LeWMConfig, steps: int, batch: int, lr: float, rollout: int, precision: str
 ) -> None:
     train_names, val_names = data.split()
     train_eps, val_eps = data.load(train_names), data.load(val_names)
@@ -89,7 +97,7 @@ def train(
     )
 
 
-def export(data: Dataset, run: Run, cfg: LeWMConfig, out: Path, argv: list[str], evaluation: Path | None) -> None:
+def export(data: Dataset, run: RunFolder, cfg: LeWMConfig, out: Path, argv: list[str], evaluation: Path | None) -> None:
     state = run.load("fit")
     if state is None:
         raise SystemExit(f"{run.root}: nothing trained yet (no fit.pt)")
@@ -139,7 +147,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
-    data, run = Dataset(args.data), Run(args.run)
+    data, run = Dataset(args.data), RunFolder(args.run)
     if args.stage == "fit":
         size = args.image_size or int(data.manifest["image_size"])
         cfg = LeWMConfig(image_size=size, patch=args.patch or size // 4)
