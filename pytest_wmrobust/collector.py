@@ -128,7 +128,8 @@ class Collector:
         if gate is not None and self._run_gate(*gate) and session.exitstatus == pytest.ExitCode.OK:
             session.exitstatus = pytest.ExitCode.TESTS_FAILED  # the gate's verdict, as syrupy sets its own
         if self.state.settings.report is not None and self.has_results:
-            from .report import build_report, write_reports
+            from .report import build_report
+            from .report_files import write_reports
 
             images = {key: f["png"] for key, f in self.frames.items()}
             self.report_folder = write_reports(build_report(self), self.state.settings.report, images)
@@ -143,7 +144,8 @@ class Collector:
         if self.is_worker:
             return
         if self.has_results:
-            from .report import build_report, terminal_table
+            from .report import build_report
+            from .report_text import terminal_table
 
             terminalreporter.write_sep("=", "wmrobust: stage-wise sensing robustness")
             terminalreporter.write_line(terminal_table(build_report(self)))

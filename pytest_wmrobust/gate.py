@@ -186,7 +186,7 @@ def _number(value: object) -> float:
 
 def table(rows: list[Comparison], baseline_path: Path | str, notes: Sequence[str] = ()) -> str:
     """The gate's verdict per condition and metric, then what was not compared, then the count."""
-    from .report import text_table
+    from .report_text import text_table
 
     body = [
         [

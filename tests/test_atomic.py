@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from pytest_wmrobust import atomic, report
+from pytest_wmrobust import atomic, report, report_files
 
 
 def test_write_text_atomic_replaces_whole_files(tmp_path):
@@ -56,13 +56,13 @@ MINIMAL = {
 
 
 def test_an_interrupted_report_never_replaces_a_complete_one(tmp_path, monkeypatch):
-    monkeypatch.setattr(report, "markdown", lambda r: "md")
-    monkeypatch.setattr(report, "html", lambda r, pngs, images: "html")
+    monkeypatch.setattr(report_files, "markdown", lambda r: "md")
+    monkeypatch.setattr(report_files, "html", lambda r, pngs, images: "html")
     folder = tmp_path / "out"
-    assert report.write_reports(MINIMAL | {"interrupted": False, "seed": 1}, folder) == folder
-    partial = report.write_reports(MINIMAL | {"interrupted": True, "seed": 2}, folder)
+    assert report_files.write_reports(MINIMAL | {"interrupted": False, "seed": 1}, folder) == folder
+    partial = report_files.write_reports(MINIMAL | {"interrupted": True, "seed": 2}, folder)
     assert partial == tmp_path / "out.interrupted"
     assert json.loads((folder / "report.json").read_text())["seed"] == 1
     assert json.loads((partial / "report.json").read_text())["interrupted"] is True
     fresh = tmp_path / "fresh"  # with no complete report there, the partial one goes in place, marked
-    assert report.write_reports(MINIMAL | {"interrupted": True}, fresh) == fresh
+    assert report_files.write_reports(MINIMAL | {"interrupted": True}, fresh) == fresh

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pytest_wmrobust import report
+from pytest_wmrobust import report_html
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,7 +24,7 @@ def test_report_html_renders_its_figure_in_chromium(tmp_path):
     folder = tmp_path / "report"
     folder.mkdir()
     data = json.loads((ROOT / "docs" / "example-report" / "report.json").read_text())
-    (folder / "report.html").write_text(report.html(data))
+    (folder / "report.html").write_text(report_html.html(data))
     shot = tmp_path / "shot.png"
     subprocess.run(
         [str(ROOT / "scripts" / "screenshot-report"), str(folder), str(shot)],
