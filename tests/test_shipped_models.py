@@ -43,12 +43,14 @@ def test_lewm_cube_loads_by_name_with_its_provenance():
 def test_both_models_compare_on_cube_in_one_run(pytester, run_follows_report):
     """``--wm=dinowm,lewm --suite=cube``: each model on the tasks it solves clean, one Table 2 in the report.
 
-    Cube tasks 28 and 38: in the shipped evaluations (paper planner) LeWM solves 28 and not 38, DINO-WM 38 and not 28.
+    Cube tasks 28 and 38: in the shipped evaluations (paper planner, fp32) LeWM solves 28 and not 38, DINO-WM 38 and
+    not 28. The run is pinned to fp32 like them: in bf16 DINO-WM solves 28 as well (another trajectory).
     """
     result = pytester.runpytest_subprocess(
         "-p",
         "no:cacheprovider",
         "--wm=dinowm,lewm",
+        "--wm-precision=fp32",
         "--suite=cube",
         "--wm-tasks=28,38",
         "--wm-conditions=delay_10",
