@@ -7,7 +7,7 @@ import html as html_lib
 
 from .report_figures import FIGURE_CAPTION, figure_png, frontier_figures
 from .report_markdown import markdown
-from .report_text import HEADER, rows
+from .report_text import HEADER, precision_of, rows
 
 
 def html(report: dict, frontier_pngs: dict[str, bytes] | None = None, images: dict[str, bytes] | None = None) -> str:
@@ -48,6 +48,7 @@ def html(report: dict, frontier_pngs: dict[str, bytes] | None = None, images: di
         f"text-align:left}}pre{{font-size:12px;overflow-x:auto;background:#f6f6f6;padding:1em}}</style></head><body>"
         f"<h1>wmrobust: {html_lib.escape(report['model']['spec'])} on "
         f"{html_lib.escape(report['env'])}</h1><p>{html_lib.escape(report['created'])}, seed {report['seed']}, "
-        f"planner {html_lib.escape(str(report['planner']))}</p>{''.join(body)}"
+        f"planner {html_lib.escape(str(report['planner']))}, rollouts in {html_lib.escape(precision_of(report))}</p>"
+        f"{''.join(body)}"
         f"<pre>{html_lib.escape(markdown(report))}</pre></body></html>"
     )

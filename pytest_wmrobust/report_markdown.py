@@ -12,6 +12,7 @@ from .report_text import (
     fmt,
     frontier_rows,
     params_text,
+    precision_of,
     recovery_lines,
     rows,
     table2_rows,
@@ -26,6 +27,7 @@ def markdown(report: dict) -> str:
         "",
         f"Created {report['created']}; model digest `{report['model']['digest']}`; task set "
         f"`{(report['taskset']['version'] or '')[:16]}`; seed {report['seed']}; planner {report['planner']}; "
+        f"rollouts in {precision_of(report)}; "
         f"thresholds from {report['thresholds']['source']}.",
         "",
     ]

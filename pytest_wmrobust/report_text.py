@@ -45,6 +45,11 @@ HEADER = [
 ]  # undecidable ones marked
 
 
+def precision_of(report: dict) -> str:
+    """What the model's rollouts computed in (``--wm-precision`` resolved), as the report's numerics record it."""
+    return str((report.get("numerics") or {}).get("precision", "fp32"))
+
+
 def _exposure_cell(e: dict) -> str:
     """Temporal exposure: tasks exposed (latest entry stale) / tasks; exposed-subset success, clean -> degraded."""
     if not e or not e.get("kind"):
@@ -65,7 +70,8 @@ def terminal_table(report: dict) -> str:
     clean, degraded = report["clean_runs"], report.get("degraded_runs") or {"computed": 0, "reused": 0}
     lines.append(
         f"model {report['model']['spec']} ({(report['model']['digest'] or '')[:12]}), env {report['env']}, "
-        f"seed {report['seed']}, planner {report['planner']}, d_step {fmt(report['d_step'])} (whole task set); "
+        f"seed {report['seed']}, planner {report['planner']}, rollouts in {precision_of(report)}, "
+        f"d_step {fmt(report['d_step'])} (whole task set); "
         f"clean runs computed {clean['computed']}, reused {clean['reused']}; degraded runs computed "
         f"{degraded['computed']}, reused {degraded['reused']}"
         + (
