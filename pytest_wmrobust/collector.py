@@ -98,12 +98,11 @@ class Collector:
     def _run_gate(self, baseline: dict, rules: list[Rule]) -> bool:
         """Compare with the baseline; True when the gate fails (a regression, or nothing comparable)."""
         from . import gate
-        from .report import build_report
 
         if not self.results:
             self.gate_error = "release gate: this run measured no condition, so there is nothing to compare"
             return True
-        current = build_report(self)
+        current = self.report()
         differ = gate.mismatches(current, baseline)
         if differ and not self.state.settings.compare_force:
             self.gate_error = f"baseline ran other settings: {'; '.join(differ)} (--wm-compare-force to compare anyway)"
@@ -128,11 +127,10 @@ class Collector:
         if gate is not None and self._run_gate(*gate) and session.exitstatus == pytest.ExitCode.OK:
             session.exitstatus = pytest.ExitCode.TESTS_FAILED  # the gate's verdict, as syrupy sets its own
         if self.state.settings.report is not None and self.has_results:
-            from .report import build_report
             from .report_files import write_reports
 
             images = {key: f["png"] for key, f in self.frames.items()}
-            self.report_folder = write_reports(build_report(self), self.state.settings.report, images)
+            self.report_folder = write_reports(self.report(), self.state.settings.report, images)
 
     @pytest.hookimpl(optionalhook=True)
     def pytest_testnodedown(self, node: WorkerController, error: object) -> None:
@@ -144,11 +142,10 @@ class Collector:
         if self.is_worker:
             return
         if self.has_results:
-            from .report import build_report
             from .report_text import terminal_table
 
             terminalreporter.write_sep("=", "wmrobust: stage-wise sensing robustness")
-            terminalreporter.write_line(terminal_table(build_report(self)))
+            terminalreporter.write_line(terminal_table(self.report()))
         if self.state.gate is not None and not self.interrupted:
             from .gate import table
 
@@ -164,10 +161,48 @@ class Collector:
                 yellow=True,
             )
 
-    @property
-    def run(self) -> dict:
-        """The primary model's run fields."""
-        return self.runs.get(self.state.settings.wm, next(iter(self.runs.values()), {}))
+    def report(self) -> dict:
+        """The report of what was gathered so far (``report.build_report``), with what hooks add to it."""
+        from .report import Gathered, build_report
+
+        state = self.state
+        gate = None
+        if state.gate is not None:
+            gate = {
+                "baseline": str(state.settings.compare),
+                "error": self.gate_error,
+                "comparisons": [
+                    {
+                        "condition": c.condition,
+                        "rule": str(c.rule),
+                        "baseline": c.baseline,
+                        "current": c.current,
+                        "regressed": c.regressed,
+                    }
+                    for c in self.comparisons
+                ],
+            }
+        report = build_report(
+            Gathered(
+                state.settings,
+                state.thresholds,
+                state.drift,
+                self.results,
+                self.checks,
+                self.frames,
+                self.findings,
+                self.runs,
+                self.episodes,
+                self.interrupted,
+                gate,
+            )
+        )
+        extensions: dict = {}
+        for added in self.config.hook.pytest_wmrobust_report(config=self.config, report=report):
+            extensions |= added or {}
+        if extensions:
+            report["extensions"] = extensions
+        return report
 
     @property
     def has_results(self) -> bool:

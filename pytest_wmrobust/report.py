@@ -8,6 +8,7 @@ Schema: see ``docs/report-schema.md``. The renderings live apart, each reading o
 from __future__ import annotations
 
 import datetime as dt
+from dataclasses import dataclass
 from importlib import metadata
 from typing import TYPE_CHECKING
 
@@ -15,7 +16,8 @@ from . import stages
 from .registry import CONDITIONS
 
 if TYPE_CHECKING:
-    from .collector import Collector
+    from .settings import RunSettings
+    from .thresholds import Thresholds
 
 
 def condition_order(name: str) -> tuple[int, str]:
@@ -42,12 +44,33 @@ def _versions() -> dict[str, str | None]:
     return out
 
 
-def build_report(collector: Collector) -> dict:
+@dataclass(frozen=True)
+class Gathered:
+    """What a report is built from, as plain values: what the collector gathered from the tests and workers."""
+
+    settings: RunSettings
+    thresholds: Thresholds
+    drift: dict | None  # the start-frame drift record of --wm-allow-drift, or None
+    results: dict[str, dict]  # condition key -> its stage results (``ConditionResult.to_dict``)
+    checks: list[dict]
+    frames: dict[str, dict]  # condition key -> its worst task's first-call window (task, why, picture)
+    findings: dict[str, list[dict]]  # fuzz failures, directional reversals, breaking points, recovery
+    runs: dict[str, dict]  # model -> run fields (digest, planner, d_step, numerics, ...)
+    episodes: dict[str, dict]  # run-cache kind -> episodes computed, reused, rejected
+    interrupted: bool
+    gate: dict | None  # baseline, error, comparisons (None without --wm-compare)
+
+    @property
+    def run(self) -> dict:
+        """The primary model's run fields."""
+        return self.runs.get(self.settings.wm, next(iter(self.runs.values()), {}))
+
+
+def build_report(gathered: Gathered) -> dict:
     """The report model: run identity, thresholds, per-condition stages (per task and aggregate), checks."""
-    state = collector.state
-    settings = state.settings
+    settings = gathered.settings
     models = list(settings.models)
-    results = collector.results
+    results = gathered.results
     ordered = sorted(
         results,
         key=lambda k: (
@@ -58,22 +81,22 @@ def build_report(collector: Collector) -> dict:
     report = {
         "schema": SCHEMA,
         "version": SCHEMA_VERSION,
-        "interrupted": collector.interrupted,
+        "interrupted": gathered.interrupted,
         "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
         "suite": settings.suite,
-        "model": {"spec": settings.wm, "digest": collector.run.get("model_digest")},
+        "model": {"spec": settings.wm, "digest": gathered.run.get("model_digest")},
         "env": settings.env,
-        "taskset": {"version": collector.run.get("taskset_version"), "tasks": settings.tasks},
+        "taskset": {"version": gathered.run.get("taskset_version"), "tasks": settings.tasks},
         "seed": settings.seed,
-        "planner": collector.run.get("planner"),
+        "planner": gathered.run.get("planner"),
         "profile": settings.profile,
         "render": settings.render,
-        "d_step": collector.run.get("d_step"),
+        "d_step": gathered.run.get("d_step"),
         "packages": _versions(),
-        "numerics": collector.run.get("numerics"),
-        "simulator_drift": state.drift,
+        "numerics": gathered.run.get("numerics"),
+        "simulator_drift": gathered.drift,
         "measures": {
-            "distance": collector.run.get("distance"),
+            "distance": gathered.run.get("distance"),
             "d_step": "median over the whole task set (whatever --wm-tasks picks) of the clean one-step change "
             "d(E(f_t), E(f_t+frameskip)) along the pre-rolls; Stage 1 values are in its units",
             "residual": "Stage 2 is the mean over tasks of the per-task ratio D5/Dcontext (residual_median: their "
@@ -82,29 +105,29 @@ def build_report(collector: Collector) -> dict:
         },
         "models": {
             m: {k: r.get(k) for k in ("model_digest", "planner", "d_step", "distance")}
-            for m, r in collector.runs.items()
+            for m, r in gathered.runs.items()
         },
         "thresholds": {
-            "source": state.thresholds.source,
+            "source": gathered.thresholds.source,
             "values": {
-                k: state.thresholds.resolved([results[k]["condition"]["name"]], results[k]["model"] or settings.wm)[
+                k: gathered.thresholds.resolved([results[k]["condition"]["name"]], results[k]["model"] or settings.wm)[
                     results[k]["condition"]["name"]
                 ]
                 for k in ordered
             },
         },
-        "clean_runs": dict(collector.episodes["clean"]),
-        "degraded_runs": dict(collector.episodes["degraded"]),
+        "clean_runs": dict(gathered.episodes["clean"]),
+        "degraded_runs": dict(gathered.episodes["degraded"]),
         "conditions": {k: results[k] for k in ordered},
-        "checks": sorted(collector.checks, key=lambda c: c["test"]),
+        "checks": sorted(gathered.checks, key=lambda c: c["test"]),
         "frames": {
             key: {"task": f["task"], "why": f["why"], "file": frames_file(key)}
-            for key, f in sorted(collector.frames.items())
+            for key, f in sorted(gathered.frames.items())
         },
-        "fuzz": sorted(collector.findings.get("fuzz", []), key=lambda f: f["test"]),
-        "directional": sorted(collector.findings.get("directional", []), key=lambda f: f["test"]),
-        "frontier": _frontier_order(collector.findings.get("frontier", [])),
-        "recovery": sorted(collector.findings.get("recovery", []), key=lambda r: condition_order(r["condition"])),
+        "fuzz": sorted(gathered.findings.get("fuzz", []), key=lambda f: f["test"]),
+        "directional": sorted(gathered.findings.get("directional", []), key=lambda f: f["test"]),
+        "frontier": _frontier_order(gathered.findings.get("frontier", [])),
+        "recovery": sorted(gathered.findings.get("recovery", []), key=lambda r: condition_order(r["condition"])),
         "transitions": {
             m: stages.transitions(
                 {results[k]["condition"]["name"]: results[k] for k in ordered if results[k]["model"] == m}
@@ -112,28 +135,8 @@ def build_report(collector: Collector) -> dict:
             for m in models
             if any(results[k]["model"] == m for k in ordered)
         },
-        "gate": None
-        if state.gate is None
-        else {
-            "baseline": str(settings.compare),
-            "error": collector.gate_error,
-            "comparisons": [
-                {
-                    "condition": c.condition,
-                    "rule": str(c.rule),
-                    "baseline": c.baseline,
-                    "current": c.current,
-                    "regressed": c.regressed,
-                }
-                for c in collector.comparisons
-            ],
-        },
+        "gate": gathered.gate,
     }
-    extensions: dict = {}
-    for added in collector.config.hook.pytest_wmrobust_report(config=collector.config, report=report):
-        extensions |= added or {}
-    if extensions:
-        report["extensions"] = extensions
     return report
 
 
