@@ -131,9 +131,9 @@ def last_frame(
     """
     frame_blocks = [cast(FrameBlock, block) for block in blocks]
     s, r = shared.shape[1] // tokens, own.shape[1] // tokens
-    frame = torch.arange(s + r, device=own.device).repeat_interleave(tokens)
-    own_mask = None if r == 1 else frame[s * tokens :, None] >= frame[None, :]
-    shared_mask = None if s <= 1 else frame[: s * tokens, None] >= frame[None, : s * tokens]
+    causal = frame_causal_mask(s + r, tokens).to(own.device)
+    own_mask = None if r == 1 else causal[s * tokens :]  # the own frames' rows: every shared frame, own ones causally
+    shared_mask = None if s <= 1 else causal[: s * tokens, : s * tokens]
     b = own.shape[0]
     for i, block in enumerate(frame_blocks):
         h, mod = block.attn_input(own, own_cond)
