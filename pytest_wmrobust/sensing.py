@@ -14,10 +14,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .degradations import Condition
-from .degradations.composed import Composed
 from .degradations.frames import check_frame
-from .degradations.temporal import TemporalCondition, TemporalEpisode
-from .degradations.visual import VisualCondition, VisualEpisode
+from .degradations.temporal import TemporalEpisode
+from .degradations.visual import VisualEpisode
 from .seeding import stable_seed
 
 
@@ -73,16 +72,6 @@ class Exposure:
         }
 
 
-def _parts(condition: Condition | None) -> tuple[VisualCondition | None, TemporalCondition | None]:
-    """The visual and the temporal part of a condition (a composed condition has both)."""
-    if isinstance(condition, Composed):
-        return condition.visual, condition.temporal
-    return (
-        condition if isinstance(condition, VisualCondition) else None,
-        condition if isinstance(condition, TemporalCondition) else None,
-    )
-
-
 class SensingStream:
     """Feeds a planner the history windows it would see under ``condition`` (``None`` = clean)."""
 
@@ -107,7 +96,7 @@ class SensingStream:
         name = condition.name if condition is not None else "clean"
         self.seed = stable_seed(int(seed), name, task_id)
         self._visual: VisualEpisode | None = None
-        self._visual_part, temporal = _parts(condition)
+        self._visual_part, temporal = (None, None) if condition is None else condition.parts
         self._temporal: TemporalEpisode = TemporalEpisode(condition, self.seed)  # identity
         if temporal is not None:
             self._temporal = temporal.episode(self.seed)

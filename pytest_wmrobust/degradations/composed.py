@@ -32,6 +32,10 @@ class Composed(Condition):
             object.__setattr__(self, attr, make(part, **own))
 
     @property
+    def parts(self) -> tuple[VisualCondition, TemporalCondition]:
+        return self.visual, self.temporal
+
+    @property
     def visual(self) -> VisualCondition:
         return cast(VisualCondition, self.__dict__["_visual"])
 

@@ -7,9 +7,13 @@ builds (``episode``), seeded by the caller, so one condition serves every task.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from .params import Param, resolve
+
+if TYPE_CHECKING:
+    from .temporal import TemporalCondition
+    from .visual import VisualCondition
 
 REFERENCE_WIDTH = 224  # spatial parameters are defined at the paper's 224 px camera
 
@@ -35,6 +39,11 @@ class Condition:
 
     def __hash__(self) -> int:
         return hash((self.name, tuple(sorted(self.params.items()))))
+
+    @property
+    def parts(self) -> tuple[VisualCondition | None, TemporalCondition | None]:
+        """What acts on pixels and what on which records reach the planner (each family says which it is)."""
+        raise NotImplementedError
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready description: name, family and parameters."""

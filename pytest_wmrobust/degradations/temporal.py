@@ -46,6 +46,11 @@ class TemporalCondition(Condition):
     """A condition that rewrites which observation records reach the planner."""
 
     family: ClassVar[str] = "temporal"
+
+    @property
+    def parts(self) -> tuple[None, TemporalCondition]:
+        return None, self
+
     episode_type: ClassVar[type[TemporalEpisode]] = TemporalEpisode
 
     def episode(self, seed: int, frame_shape: tuple[int, int, int] | None = None) -> TemporalEpisode:

@@ -46,6 +46,10 @@ class VisualCondition(Condition):
 
     family: ClassVar[str] = "visual"
 
+    @property
+    def parts(self) -> tuple[VisualCondition, None]:
+        return self, None
+
     def episode(self, seed: int, frame_shape: tuple[int, int, int]) -> VisualEpisode:
         """Per-episode state for frames of ``frame_shape``, drawn from ``seed``."""
         shape = check_frame_shape(frame_shape)
