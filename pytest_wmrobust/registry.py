@@ -71,29 +71,29 @@ def is_path(spec: str) -> bool:
     return bool(_FACTORY.match(spec))
 
 
-def models() -> dict[str, str]:
-    """Every model name ``--wm`` accepts, with its ``module:factory``: the built-ins, then installed ones."""
-    hooked = dict.fromkeys(_ADDED["model"], "(added by a hook)")
-    return {**installed(MODEL_GROUP), **hooked, **BUILTIN_MODELS}  # nothing shadows a built-in
+def models() -> tuple[str, ...]:
+    """Every model name ``--wm`` accepts: the built-ins, then installed and hook-added ones."""
+    return tuple(dict.fromkeys([*BUILTIN_MODELS, *installed(MODEL_GROUP), *_ADDED["model"]]))
 
 
 def model_factory(spec: str) -> str:
     """The ``module:factory`` path for ``--wm`` value ``spec`` (a model name or a user's own path); a name a hook
     added is returned as it is (``wm.load_model`` takes its factory from ``added``)."""
-    named = models()
-    if spec in named and spec not in _ADDED["model"]:
-        return named[spec]
+    if spec in BUILTIN_MODELS:  # nothing shadows a built-in
+        return BUILTIN_MODELS[spec]
+    source = installed(MODEL_GROUP).get(spec)
+    if source is not None:
+        return source
     if spec in _ADDED["model"] or is_path(spec):
         return spec
     raise ValueError(
-        f"unknown world model {spec!r}; allowed: {', '.join(named)}, or 'package.module:factory' for your own"
+        f"unknown world model {spec!r}; allowed: {', '.join(models())}, or 'package.module:factory' for your own"
     )
 
 
-def conditions() -> dict[str, str | None]:
-    """Every condition name ``--wm-conditions`` accepts: the ten (``None``: built in), then installed ones."""
-    extra = {**installed(CONDITION_GROUP), **dict.fromkeys(_ADDED["condition"], "(added by a hook)")}
-    return {**dict.fromkeys(CONDITIONS), **{n: v for n, v in extra.items() if n not in CONDITIONS}}
+def conditions() -> tuple[str, ...]:
+    """Every condition name ``--wm-conditions`` accepts: the ten, then installed and hook-added ones."""
+    return tuple(dict.fromkeys([*CONDITIONS, *installed(CONDITION_GROUP), *_ADDED["condition"]]))
 
 
 def is_condition(name: str) -> bool:
@@ -105,9 +105,9 @@ def is_condition(name: str) -> bool:
 
 def condition_source(name: str) -> str:
     """The ``module:attr`` of a condition that is not built in (an installed name or a path); ``ValueError`` else."""
-    extra = conditions().get(name)
-    if extra is not None:
-        return extra
+    source = installed(CONDITION_GROUP).get(name)
+    if source is not None and name not in CONDITIONS:  # nothing shadows a built-in
+        return source
     if is_path(name):
         return name
     raise ValueError(

@@ -49,7 +49,7 @@ def installed(tmp_path, monkeypatch):
 
 
 def test_an_installed_condition_and_model_are_known_by_name(installed):
-    assert registry.conditions()["invert"] == "wmrobust_extras:Invert"
+    assert "invert" in registry.conditions() and registry.condition_source("invert") == "wmrobust_extras:Invert"
     assert registry.model_factory("smalldino") == "wmrobust_extras:small_dinowm"
     assert options._conditions("low_light,invert") == ("low_light", "invert")
     cond = degradations.make("invert", amount=0.5)
