@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from .degradations import Condition
-from .planning import CEMPlanner, Plan, Planner
+from .planning import CEMPlanner, CEMSettings, Plan, Planner
 from .seeding import stable_seed
 from .sensing import SensingStream, Window
 from .tasks import Task, TaskSet
@@ -90,6 +90,20 @@ class Agent:
 
     def __init__(self, env: ManipEnv, model: WorldModel, planner: Planner) -> None:
         self.env, self.model, self.planner = env, model, planner
+
+    @classmethod
+    def cem(
+        cls, spec: str, env_name: str, settings: CEMSettings, precision: str, checkpoint: str | None = None
+    ) -> Agent:
+        """The CPU agent of model ``spec`` on ``env_name`` with a CEM planner, rolling out in the resolved
+        ``precision``: what the command-line evaluations run (a run's sessions build theirs from its settings)."""
+        from . import envs
+        from . import precision as precisions
+        from .wm import load_model
+
+        model = load_model(spec, env_name, checkpoint)
+        precisions.apply(model, precision)
+        return cls(envs.make(env_name), model, CEMPlanner(model, settings))
 
     def render(self, state: EnvState) -> tuple[np.ndarray, np.ndarray]:
         """Frame and proprioception of a stored state."""
@@ -168,21 +182,15 @@ class Agent:
 
 def _evaluate_one(args: tuple) -> dict:
     """Worker: load the model once per process, run one task clean."""
-    from . import envs, precision
     from . import tasks as tasks_mod
-    from .planning import CEMSettings
-    from .wm import load_model
 
-    spec, env_name, checkpoint, settings, index, run_seed, asked = args
-    key = (spec, env_name, checkpoint, settings, asked)
+    spec, env_name, checkpoint, settings, index, run_seed, precision = args
+    key = (spec, env_name, checkpoint, settings, precision)
     if _WORKER.get("key") != key:
         torch.set_num_threads(1)
-        env = envs.make(env_name)
-        model = load_model(spec, env_name, checkpoint)
-        precision.apply(model, precision.resolve(asked, model, "cpu"))
         _WORKER.update(
             key=key,
-            agent=Agent(env, model, CEMPlanner(model, CEMSettings(**settings))),
+            agent=Agent.cem(spec, env_name, CEMSettings(**settings), precision, checkpoint),
             taskset=tasks_mod.load(env_name),
         )
     agent, taskset = _WORKER["agent"], _WORKER["taskset"]

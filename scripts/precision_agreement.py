@@ -29,16 +29,13 @@ VARIANTS = ("fp32", "bf16", "fp32-whole-window", "fp32-other-seed")
 
 
 def _agent(spec: str, env_name: str, profile: str, variant: str):
-    from pytest_wmrobust import envs, precision
     from pytest_wmrobust.closed_loop import Agent
-    from pytest_wmrobust.planning import PROFILES, CEMPlanner
-    from pytest_wmrobust.wm import load_model
+    from pytest_wmrobust.planning import PROFILES
 
-    model = load_model(spec, env_name)
-    precision.apply(model, "bf16" if variant == "bf16" else "fp32")
+    agent = Agent.cem(spec, env_name, PROFILES[profile], "bf16" if variant == "bf16" else "fp32")
     if variant == "fp32-whole-window":
-        model.rollout = model.reference_rollout  # type: ignore[method-assign]
-    return Agent(envs.make(env_name), model, CEMPlanner(model, PROFILES[profile]))
+        agent.model.rollout = agent.model.reference_rollout  # type: ignore[attr-defined]
+    return agent
 
 
 def _one(args: tuple) -> dict:
