@@ -121,11 +121,10 @@ DATA_SETTINGS = ("env", "seed", "noise", "max_steps", "image_size", "hold")
 
 
 def resolve_precision(asked: str) -> str:
-    """A training ``--precision``: auto is bf16 where the CPU has AMX (``precision.has_amx``), else fp32."""
-    from .precision import PRECISIONS, has_amx
+    """A training ``--precision`` (one of ``precision.PRECISIONS``): auto is bf16 autocast where the CPU has AMX
+    (``precision.has_amx``; autocast needs nothing of the model), else fp32."""
+    from .precision import has_amx
 
-    if asked not in PRECISIONS:
-        raise SystemExit(f"--precision {asked!r}: allowed {', '.join(PRECISIONS)}")
     return ("bf16" if has_amx() else "fp32") if asked == "auto" else asked
 
 
@@ -216,12 +215,13 @@ def git_commit() -> str:
 
 def provenance(data: Dataset, train_commands: list[str], evaluation: Path | None, **facts: object) -> dict:
     """What produced a checkpoint: data and its command, training commands, commit, losses, clean success."""
+    settings = {k: data.manifest.get(k, SETTING_DEFAULTS.get(k)) for k in DATA_SETTINGS}
     record = {
-        "data": {k: data.manifest.get(k, SETTING_DEFAULTS.get(k)) for k in DATA_SETTINGS},
+        "data": settings,
         "data_episodes": len(data.names),
         "data_command": f"python -m pytest_wmrobust.data collect --env {data.env} --episodes {len(data.names)} "
-        f"--seed {data.manifest['seed']} --noise {data.manifest['noise']} --image-size {data.manifest['image_size']} "
-        f"--hold {data.manifest.get('hold', 0)}",
+        f"--seed {settings['seed']} --noise {settings['noise']} --image-size {settings['image_size']} "
+        f"--hold {settings['hold']}",
         "train_commands": train_commands,
         "commit": git_commit(),
         **facts,

@@ -24,6 +24,7 @@ import torch
 import torch.nn.functional as F
 
 from pytest_wmrobust.data import Dataset, Episode
+from pytest_wmrobust.precision import PRECISIONS
 from pytest_wmrobust.training import (
     RunFolder,
     Windows,
@@ -229,7 +230,10 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument(
-        "--precision", default="auto", help="auto (bf16 autocast where the CPU has AMX, else fp32), fp32 or bf16"
+        "--precision",
+        default="auto",
+        choices=PRECISIONS,
+        help="auto (bf16 autocast where the CPU has AMX, else fp32), fp32 or bf16",
     )
     parser.add_argument("--image-size", type=int, default=None, help="encoder: input size (default: the data's)")
     parser.add_argument("--patch", type=int, default=None, help="encoder: patch size (default: a quarter of the input)")

@@ -21,6 +21,7 @@ import torch
 import torch.nn.functional as F
 
 from pytest_wmrobust.data import Dataset
+from pytest_wmrobust.precision import PRECISIONS
 from pytest_wmrobust.training import (
     RunFolder,
     Windows,
@@ -140,7 +141,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--eval", type=Path, default=None, help="export: clean-success JSON from closed_loop --out")
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument(
-        "--precision", default="auto", help="auto (bf16 autocast where the CPU has AMX, else fp32), fp32 or bf16"
+        "--precision",
+        default="auto",
+        choices=PRECISIONS,
+        help="auto (bf16 autocast where the CPU has AMX, else fp32), fp32 or bf16",
     )
     parser.add_argument("--image-size", type=int, default=None, help="input size (default: the data's)")
     parser.add_argument("--patch", type=int, default=None, help="patch size (default: a quarter of the input)")
