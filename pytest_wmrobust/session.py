@@ -29,6 +29,7 @@ if TYPE_CHECKING:
     from .envs.manip_env import ManipEnv
     from .probe import Probe
     from .tasks import Task, TaskSet
+    from .wm import WorldModel
 
 
 def worker_device(spec: str, worker: str | None, devices: int) -> str:
@@ -84,7 +85,6 @@ class WmSession:
         self._goals: dict[str, torch.Tensor] = {}
         self.frontiers: dict[str, dict] = {}
         self.recoveries: dict[str, dict] = {}
-        self.precision = ""  # --wm-precision resolved for the model: "fp32" or "bf16", set with ``agent``
 
     @cached_property
     def env(self) -> ManipEnv:
@@ -106,12 +106,11 @@ class WmSession:
         return tasks.pick(self.taskset, self.settings.tasks)
 
     @cached_property
-    def agent(self) -> Agent:
+    def _loaded(self) -> tuple[WorldModel, str]:
+        """The model on this process's device, rolling out in ``--wm-precision`` resolved for it, and that name."""
         import torch
 
         from . import precision
-        from .closed_loop import Agent
-        from .planning import PROFILES, make_planner
         from .wm import load_model
 
         torch.set_num_threads(self.settings.threads)
@@ -119,8 +118,21 @@ class WmSession:
         count = torch.cuda.device_count() if spec.startswith("cuda") else 1
         device = worker_device(spec, os.environ.get("PYTEST_XDIST_WORKER"), count)
         model = load_model(self.model, self.settings.env, self.settings.checkpoint, device)
-        self.precision = precision.resolve(self.settings.precision, model, spec)
-        precision.apply(model, self.precision)
+        resolved = precision.resolve(self.settings.precision, model, spec)
+        precision.apply(model, resolved)
+        return model, resolved
+
+    @property
+    def precision(self) -> str:
+        """``--wm-precision`` resolved for this session's model and device: "fp32" or "bf16"."""
+        return self._loaded[1]
+
+    @cached_property
+    def agent(self) -> Agent:
+        from .closed_loop import Agent
+        from .planning import PROFILES, make_planner
+
+        model = self._loaded[0]
         return Agent(self.env, model, make_planner(self.settings.planner, model, PROFILES[self.settings.profile]))
 
     @cached_property
@@ -156,7 +168,6 @@ class WmSession:
         """The numeric stack of this process (``stack.numerics``): part of every cache key and of the report."""
         from . import stack
 
-        _ = self.agent  # loading the model resolves the precision (``precision.resolve``)
         return stack.numerics(self.settings.device, self.precision, self.settings.render)
 
     def run_fields(self) -> dict:
