@@ -18,6 +18,7 @@ from dataclasses import dataclass
 # direction -> (how the threshold reads, the comparison that passes)
 DIRECTIONS: dict[str, tuple[str, Callable[[float, float], bool]]] = {
     "below": ("<", lambda v, t: v < t),
+    "at_most": ("<=", lambda v, t: v <= t),
     "at_least": (">=", lambda v, t: v >= t),
     "above": (">", lambda v, t: v > t),
 }
@@ -31,7 +32,7 @@ class StageCheck:
     metric: str
     value: float
     threshold: float
-    direction: str  # "below", "at_least" or "above"
+    direction: str  # "below", "at_most", "at_least" or "above"
     undecidable: str = ""  # why no result at this sample size could pass (empty: the check decides)
 
     def __post_init__(self) -> None:
@@ -84,7 +85,17 @@ def prediction(value: float, residual_max: float) -> StageCheck:
 
 
 def planning(value: float, same_top_min: float) -> StageCheck:
+    """Stage 3 as the paper aggregates it: the fraction of tasks whose clean winner stays rank 1."""
     return StageCheck("planner_preference", "same_top_fraction", value, same_top_min, "at_least")
+
+
+def preference(value: float, regret_max: float) -> StageCheck:
+    """Stage 3 per task: the clean winner's regret under degraded scores (median over tasks) at most ``regret_max``.
+
+    Used where a check must mean something on one task (fuzzing, breaking points): rank 1 or not is decided by
+    near-ties there, regret by how much worse the degraded planner finds the clean choice.
+    """
+    return StageCheck("planner_preference", "clean_winner_regret", value, regret_max, "at_most")
 
 
 def outcome(value: float, dsr_lower_min: float, n: int) -> StageCheck:
@@ -133,13 +144,19 @@ def recovery(value: float, recovery_min: float) -> StageCheck:
 STAGES = ("representation", "prediction", "planning")  # the internal stages, in order
 
 
-def internal(values: dict, threshold: Callable[[str], float]) -> dict[str, StageCheck]:
+def internal(values: dict, threshold: Callable[[str], float], per_task: bool = False) -> dict[str, StageCheck]:
     """The three internal stage checks on aggregated Stage 1-3 ``values`` (``stages.aggregate_internal``).
 
-    ``threshold(key)`` gives the run's ``repr_max``, ``residual_max`` and ``same_top_min``.
+    ``threshold(key)`` gives the run's ``repr_max``, ``residual_max`` and ``same_top_min`` (``regret_max`` with
+    ``per_task``: Stage 3 judged by the median clean-winner regret, as fuzzing and breaking points do).
     """
+    stage3 = (
+        preference(values["median_regret"], threshold("regret_max"))
+        if per_task
+        else planning(values["same_top_fraction"], threshold("same_top_min"))
+    )
     return {
         "representation": representation(values["d_repr"], threshold("repr_max")),
         "prediction": prediction(values["residual"], threshold("residual_max")),
-        "planning": planning(values["same_top_fraction"], threshold("same_top_min")),
+        "planning": stage3,
     }

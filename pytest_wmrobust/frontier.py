@@ -37,6 +37,7 @@ class Frontier:
     reference_severity: float
     evaluations: int
     points: list[dict] = field(default_factory=list)  # every evaluated severity: value, metric, passed
+    rule: str = ""  # how the check reads (``D5/Dcontext < 0.5``); empty in reports written before it was kept
 
     @property
     def beyond_reference(self) -> bool:
@@ -84,13 +85,13 @@ def search(severity: Severity, evaluate: Callable[[dict], Checks], steps: int = 
                 if severity.value(mid) in (severity.value(lo), severity.value(hi)):
                     break  # integer grid: lo and hi are neighbours
                 lo, hi = (mid, hi) if at(mid)[stage].passed else (lo, mid)
-        metric, threshold = at(0.0)[stage].metric, at(0.0)[stage].threshold
+        check = at(0.0)[stage]
         width = abs(severity.value(hi) - severity.value(lo))
         result[stage] = Frontier(
             severity.condition,
             stage,
-            metric,
-            threshold,
+            check.metric,
+            check.threshold,
             severity.param,
             breaking_value=None if holds_everywhere else severity.value(0.0 if fails_at_identity else hi),
             breaking_severity=None if holds_everywhere else (0.0 if fails_at_identity else hi),
@@ -99,6 +100,7 @@ def search(severity: Severity, evaluate: Callable[[dict], Checks], steps: int = 
             reference_value=severity.value(severity.reference),
             reference_severity=severity.reference,
             evaluations=0,
+            rule=check.rule,
         )
     for stage, f in result.items():  # every stage sees every evaluated point, its own and the others'
         f.evaluations, f.points = len(seen), _points(severity, seen, stage)

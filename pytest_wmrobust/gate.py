@@ -24,6 +24,7 @@ METRICS: dict[str, tuple[str, str, str]] = {
     "d_repr": ("internal", "d_repr", "up"),
     "residual": ("internal", "residual", "up"),
     "median_rank": ("internal", "median_rank", "up"),
+    "median_regret": ("internal", "median_regret", "up"),
     "same_top_fraction": ("internal", "same_top_fraction", "down"),
     "sr_degraded": ("outcome", "sr_degraded", "down"),
     "dsr": ("outcome", "dsr", "down"),

@@ -59,6 +59,16 @@ def _positive_int(label: str) -> Callable[[str], int]:
     return parse
 
 
+def _margin(value: str) -> float:
+    try:
+        number = float(value)
+    except ValueError:
+        raise ValueError(f"--wm-calibrate-margin must be a number >= 1, got {value!r}") from None
+    if not number >= 1 or number == float("inf"):
+        raise ValueError(f"--wm-calibrate-margin must be a finite number >= 1, got {value!r}")
+    return number
+
+
 def _choice(label: str, allowed: tuple[str, ...]) -> Callable[[str], str]:
     def parse(value: str) -> str:
         if value not in allowed:
@@ -233,6 +243,14 @@ OPTIONS: tuple[Option, ...] = (
         _positive_int("--wm-frontier-steps"),
         default="5",
         metavar="N",
+    ),
+    Option(
+        "--wm-calibrate-margin",
+        "wm_calibrate_margin",
+        "--suite=calibrate: suggested thresholds sit this factor beyond the noise floor (default 2)",
+        _margin,
+        default="2",
+        metavar="M",
     ),
     Option("--wm-report", "wm_report", "write report.json, report.md and report.html into DIR", str, metavar="DIR"),
     Option(

@@ -85,7 +85,8 @@ def _live_progress(config: pytest.Config, state: RunState) -> None:
     suite = importlib.import_module(f"pytest_wmrobust.suites.{settings.suite}") if settings.suite else None
     conditions = settings.conditions or getattr(suite, "CONDITIONS", registry.CONDITIONS)
     n_tasks = len(tasks.pick(tasks.load(settings.env), settings.tasks))
-    progress = live.LiveProgress(config, len(settings.models) * n_tasks * (1 + len(conditions)), n_tasks)
+    per_task = getattr(suite, "PROGRESS_PER_TASK", 1 + len(conditions))  # clean, then one unit per condition
+    progress = live.LiveProgress(config, len(settings.models) * n_tasks * per_task, n_tasks)
     state.progress = progress.board.update
     config.pluginmanager.register(progress, "wmrobust-live")
 

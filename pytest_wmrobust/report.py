@@ -128,6 +128,7 @@ def build_report(gathered: Gathered) -> dict:
         "directional": sorted(gathered.findings.get("directional", []), key=lambda f: f["test"]),
         "frontier": _frontier_order(gathered.findings.get("frontier", [])),
         "recovery": sorted(gathered.findings.get("recovery", []), key=lambda r: condition_order(r["condition"])),
+        "calibration": _calibration_order(gathered.findings.get("calibration", [])),
         "transitions": {
             m: stages.transitions(
                 {results[k]["condition"]["name"]: results[k] for k in ordered if results[k]["model"] == m}
@@ -138,6 +139,12 @@ def build_report(gathered: Gathered) -> dict:
         "gate": gathered.gate,
     }
     return report
+
+
+def _calibration_order(found: list[dict]) -> list[dict]:
+    from .calibration import STAGES
+
+    return sorted(found, key=lambda r: list(STAGES).index(r["stage"]))
 
 
 def _frontier_order(found: list[dict]) -> list[dict]:

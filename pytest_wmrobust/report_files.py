@@ -10,10 +10,12 @@ from .report import frames_file
 from .report_figures import frontier_figures
 from .report_html import html
 from .report_markdown import markdown
+from .report_text import suggested_toml
 
 
 def write_reports(report: dict, folder: Path, images: dict[str, bytes] | None = None) -> Path:
-    """``report.json``, ``report.md``, ``report.html`` (and breaking-point plots) into ``folder``, as one set.
+    """``report.json``, ``report.md``, ``report.html`` (breaking-point plots, the calibration's suggested thresholds)
+    into ``folder``, as one set.
 
     The files are written to a fresh folder beside ``folder`` and swapped in by rename, so a reader never sees
     files of two runs mixed; files there that the report does not write are carried over (hard links). A run
@@ -30,13 +32,16 @@ def write_reports(report: dict, folder: Path, images: dict[str, bytes] | None = 
         "report.md": markdown(report).encode(),
         "report.html": html(report, pngs, images).encode(),
     }
+    if suggested := suggested_toml(report):
+        files["suggested-thresholds.toml"] = suggested.encode()
     write_folder_atomic(folder, files, keep=lambda name: not _is_report_file(name))
     return folder
 
 
 def _is_report_file(name: str) -> bool:
-    return name.startswith(("report.", "frontier-", "frames-")) and name.endswith(
-        (".json", ".md", ".html", ".png", ".jpg")
+    return name == "suggested-thresholds.toml" or (
+        name.startswith(("report.", "frontier-", "frames-"))
+        and name.endswith((".json", ".md", ".html", ".png", ".jpg"))
     )
 
 

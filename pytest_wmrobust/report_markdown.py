@@ -6,15 +6,19 @@ import json
 
 from .report import check_counts, outcome_of
 from .report_text import (
+    CALIBRATION_HEADER,
     FRONTIER_HEADER,
     HEADER,
     TABLE2_HEADER,
+    calibration_notes,
+    calibration_rows,
     fmt,
     frontier_rows,
     params_text,
     precision_of,
     recovery_lines,
     rows,
+    suggested_toml,
     table2_rows,
     transition_lines,
     wants_table2,
@@ -68,6 +72,23 @@ def markdown(report: dict) -> str:
         lines += ["| " + " | ".join(r) + " |" for r in table2_rows(report)] + [""]
     if report["transitions"]:
         lines += ["## Outcome transitions", "", *(f"* {t}" for t in transition_lines(report)), ""]
+    if report.get("calibration"):
+        lines += [
+            "## Noise floor",
+            "",
+            "Each stage where nothing is degraded and only what a run cannot control varies (one_step_older: the "
+            "window one env step older; rerendered: the pre-roll rendered again; planner_seed: the clean loop "
+            "under another planner seed). Per stage: the source nearest to failing the run's threshold, its "
+            "per-task median and 95th percentile (Stage 4: dSR and its interval's lower end), and the threshold "
+            "suggested from it.",
+            "",
+            "| " + " | ".join(CALIBRATION_HEADER) + " |",
+            "|" + "---|" * len(CALIBRATION_HEADER),
+        ]
+        lines += ["| " + " | ".join(r) + " |" for r in calibration_rows(report)]
+        lines += ["", *calibration_notes(report)]
+        lines += ["", "Suggested thresholds (`suggested-thresholds.toml` beside this file):", "", "```toml"]
+        lines += [suggested_toml(report).rstrip(), "```", ""]
     if report["recovery"]:
         lines += [
             "## Recovery counterfactual",

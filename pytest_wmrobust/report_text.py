@@ -116,7 +116,7 @@ FRONTIER_HEADER = [
 def frontier_rows(report: dict) -> list[list[str]]:
     out = []
     for f in report["frontier"]:
-        rule = f"{f['metric']} {'>=' if f['stage'] == 'planning' else '<'} {f['threshold']:g}"
+        rule = f.get("rule") or f"{f['metric']} {'>=' if f['stage'] == 'planning' else '<'} {f['threshold']:g}"
         breaks = "never" if f["breaking_value"] is None else f"{f['param']}={fmt(f['breaking_value'])}"
         out.append(
             [
@@ -174,6 +174,56 @@ def recovery_lines(report: dict) -> list[str]:
             f"{s['median_decrease_first_action']:+.1%}, whole sequence {s['median_decrease_sequence']:+.1%}"
         )
     return lines
+
+
+CALIBRATION_HEADER = ["stage", "threshold", "noise source", "median", "p95", "judged on noise", "verdict", "suggested"]
+
+
+def calibration_rows(report: dict) -> list[list[str]]:
+    """Per stage test of --suite=calibrate: the noise source nearest to failing the run's threshold, its per-task
+    median and 95th percentile (Stage 4: the dSR and its interval's lower end), the verdict, the suggestion."""
+    out = []
+    for row in report.get("calibration", []):
+        check, floor, suggested = row["check"], row["floor"][row["source"]], row.get("suggested")
+        per_task = "p95" in floor
+        out.append(
+            [
+                row["stage"],
+                f"{row['threshold_key']} = {fmt(row['threshold'])}",
+                row["source"],
+                fmt(floor["median"]) if per_task else fmt(floor.get("dsr", floor.get("aggregate"))),
+                fmt(floor["p95"]) if per_task else fmt(floor.get("ci_low", "-")),
+                f"{check['metric']} = {check['value']:.3g}",
+                check.get("outcome", "passed" if check["passed"] else "failed"),
+                "-" if not suggested else f"{suggested['value']:g}",
+            ]
+        )
+    return out
+
+
+def calibration_notes(report: dict) -> list[str]:
+    """What the table leaves out: how often re-rendering gave bit-identical windows (every stage 0 there)."""
+    for row in report.get("calibration", []):
+        f = row["floor"].get("rerendered")
+        if f and "identical_windows" in f:
+            return [
+                f"rerendered: {f['identical_windows']}/{f['tasks']} first windows bit-identical to the run's "
+                "own rendering (Stages 1-3 read 0 there by construction)"
+            ]
+    return []
+
+
+def suggested_toml(report: dict) -> str:
+    """The thresholds --suite=calibrate suggests, as a ``[tool.wmrobust.models.<model>]`` block ('' without)."""
+    from .calibration import toml_block
+
+    rows = report.get("calibration", [])
+    suggested = {r["threshold_key"]: r["suggested"] for r in rows if r.get("suggested")}
+    if not suggested:
+        return ""
+    margin = rows[0]["margin"]
+    where = f"{report['env']}, {report['taskset']['tasks'] or 'all'} tasks, seed {report['seed']}, margin {margin:g}"
+    return toml_block(report["model"]["spec"], suggested, where)
 
 
 TABLE2_HEADER = [
@@ -238,6 +288,12 @@ def _findings_text(report: dict) -> list[str]:
         ]
     if report["transitions"]:
         lines += ["outcome transitions:", *("  " + t for t in transition_lines(report))]
+    if report.get("calibration"):
+        lines += ["noise floor (nothing degraded; --suite=calibrate):"]
+        lines += text_table(CALIBRATION_HEADER, calibration_rows(report), "  ", rule=False)
+        lines += ["  " + n for n in calibration_notes(report)]
+        lines += ["suggested thresholds (also suggested-thresholds.toml beside the report):"]
+        lines += ["  " + line for line in suggested_toml(report).splitlines()]
     if report["recovery"]:
         lines += ["recovery counterfactual (latest entry restored):", *("  " + r for r in recovery_lines(report))]
     if report["fuzz"]:

@@ -85,6 +85,7 @@ class WmSession:
         self._goals: dict[str, torch.Tensor] = {}
         self.frontiers: dict[str, dict] = {}
         self.recoveries: dict[str, dict] = {}
+        self.noise: dict[str, dict] = {}  # noise source -> its floor on the run's tasks (``noise_floor``)
 
     @cached_property
     def env(self) -> ManipEnv:
@@ -201,7 +202,7 @@ class WmSession:
             probe.allow(None)
             self.frontiers[name] = frontier.search(
                 SEVERITIES[name],
-                lambda params: checks.internal(probe.aggregate(name, params), threshold),
+                lambda params: checks.internal(probe.aggregate(name, params), threshold, per_task=True),
                 self.settings.frontier_steps,
             )
         return self.frontiers[name]
@@ -222,14 +223,59 @@ class WmSession:
             self._goals[task.id] = self.agent.goal(task)
         return self._goals[task.id]
 
-    def _clean_job(self, task: Task) -> tuple[dict, Callable[[], dict], Callable[[dict], bool]]:
+    def _clean_job(
+        self, task: Task, seed: int | None = None
+    ) -> tuple[dict, Callable[[], dict], Callable[[dict], bool]]:
+        """The clean episode of ``task`` under the run's seed (or ``seed``), as a run-cache job."""
         from .closed_loop import Episode
 
+        seed = self.settings.seed if seed is None else seed
         return (
-            self.run_fields() | {"task": task.id},
-            lambda: self.agent.run(task, self.taskset, None, self.settings.seed).to_dict(),
+            self.run_fields() | {"task": task.id, "seed": seed},
+            lambda: self.agent.run(task, self.taskset, None, seed).to_dict(),
             Episode.is_record,
         )
+
+    def noise_floor(self, sources: tuple[str, ...]) -> dict[str, dict]:
+        """What the stages read on the run's tasks when nothing is degraded, per noise source (``calibration``):
+        each source measured on first request (cached on disk per task), so a run asks only for what it checks."""
+
+        for name in sources:
+            if name not in self.noise:
+                self.noise[name] = self._outcome_noise() if name == "planner_seed" else self._internal_noise(name)
+        return {name: self.noise[name] for name in sources}
+
+    def _internal_noise(self, name: str) -> dict:
+        from . import calibration, envs
+        from .cache import RunCache
+
+        seed, agent = self.settings.seed, self.agent
+        fresh = envs.make(self.settings.env, envs.RENDERS[self.settings.render]) if name == "rerendered" else None
+
+        def measure(t: Task) -> dict:
+            if fresh is None:
+                return {"internal": calibration.one_step_older(agent, t, seed, self.goal(t), self.d_step).to_dict()}
+            found, same = calibration.rerendered(agent, fresh, t, seed, self.goal(t), self.d_step)
+            return {"internal": found.to_dict(), "identical": same}
+
+        jobs = [
+            (self.run_fields() | {"task": t.id, "noise": name}, partial(measure, t), _is_noise_record)
+            for t in self.tasks
+        ]
+        entries = RunCache(self.cache_dir, "noise").get_all(jobs, self._announce("degraded", self.tasks, name))
+        per_task = [stages.InternalStages(**e["internal"]) for e in entries]
+        identical = sum(e["identical"] for e in entries) if fresh is not None else None
+        return calibration.internal_floor(per_task, identical)
+
+    def _outcome_noise(self) -> dict:
+        from . import calibration
+
+        tasks, other = self.tasks, self.settings.seed + calibration.OTHER_SEED
+        first = self.clean_cache.get_all([self._clean_job(t) for t in tasks], self._announce("clean", tasks))
+        second = self.clean_cache.get_all(
+            [self._clean_job(t, other) for t in tasks], self._announce("degraded", tasks, "planner_seed")
+        )
+        return calibration.outcome_floor([e["success"] for e in first], [e["success"] for e in second])
 
     @cached_property
     def solved_tasks(self) -> list[Task]:
@@ -341,23 +387,35 @@ class WmSession:
         }
 
 
-def _is_degraded_record(value: dict) -> bool:
-    """Is a cached degraded entry whole and of the right types (checked before it is used)?"""
+def _is_internal_record(internal: dict) -> bool:
+    """Is a cached Stages 1-3 record whole and of the right types?"""
     from dataclasses import fields
 
+    types = {f.name: f.type for f in fields(stages.InternalStages)}
+    return set(internal) == set(types) and all(
+        isinstance(internal[k], bool)
+        if t == "bool"
+        else (type(internal[k]) is int if t == "int" else isinstance(internal[k], float))
+        for k, t in types.items()
+    )
+
+
+def _is_degraded_record(value: dict) -> bool:
+    """Is a cached degraded entry whole and of the right types (checked before it is used)?"""
     from .closed_loop import Episode
 
-    internal = value["internal"]
-    types = {f.name: f.type for f in fields(stages.InternalStages)}
     return (
         set(value) == {"internal", "degraded", "first_window_clean"}
         and isinstance(value["first_window_clean"], bool)
         and Episode.is_record(value["degraded"])
-        and set(internal) == set(types)
-        and all(
-            isinstance(internal[k], bool)
-            if t == "bool"
-            else (type(internal[k]) is int if t == "int" else isinstance(internal[k], float))
-            for k, t in types.items()
-        )
+        and _is_internal_record(value["internal"])
+    )
+
+
+def _is_noise_record(value: dict) -> bool:
+    """Is a cached noise-floor entry (Stages 1-3, and for re-rendering whether the windows were identical) whole?"""
+    return (
+        set(value) <= {"internal", "identical"}
+        and _is_internal_record(value.get("internal", {}))
+        and isinstance(value.get("identical", False), bool)
     )

@@ -29,6 +29,7 @@ class RunSettings:
     threads: int = 1
     fuzz_profile: str = "quick"
     frontier_steps: int = 5
+    calibrate_margin: float = 2.0  # --suite=calibrate: suggested thresholds this factor beyond the noise floor
     report: Path | None = None
     cache: Path | None = None
     compare: Path | None = None
@@ -82,6 +83,7 @@ class RunSettings:
             threads=v["wm_threads"],
             fuzz_profile=v["wm_fuzz_profile"],
             frontier_steps=v["wm_frontier_steps"],
+            calibrate_margin=v["wm_calibrate_margin"],
             report=None if v["wm_report"] is None else here / v["wm_report"],
             cache=here / v["wm_cache"] if v["wm_cache"] else Path(config.rootpath) / ".wmrobust-cache",
             compare=None if v["wm_compare"] is None else here / v["wm_compare"],

@@ -6,6 +6,18 @@ directional (DIR) checks both read this table, so "more severe" means the
 same thing everywhere. Parameters not named here stay at their defaults,
 except ``fixed`` ones, pinned so the response to ``s`` is not hidden by chance
 (an occlusion that may not happen at all, for example).
+
+``monotone_until`` bounds where "more severe never shifts the latent less" (the
+fuzz suite's DIR check) is expected: while at least half of a frame's pixels
+still show the scene. Past it a frame is mostly blank (black, white or
+occluded), and a blank frame may sit nearer the clean latent than a half-blank
+one, so a reversal there is no finding. Measured on the start frames of the
+first 20 tasks of both task sets: an occluder of side 158 px covers half of a
+224 px frame; a gain of 0.01 turns 33% (scene-drawer) and 47% (cube) of the
+pixels black, 0.005 78% and 98%; a factor of 6 clips every channel of 33% and
+8% of the pixels to white, 8 of 67% and 54%. Blur, water drops (which refract,
+not blank) and the temporal conditions (real frames, only older) keep their
+content over the whole range.
 """
 
 from __future__ import annotations
@@ -25,6 +37,7 @@ class Severity:
     mild: float
     severe: float
     fixed: dict[str, Any] = field(default_factory=dict)
+    monotone_until: float = 1.0  # the severity up to which the DIR property is expected to hold (see above)
 
     def value(self, s: float) -> float | int:
         """The parameter value at severity ``s`` in [0, 1] (rounded to the parameter's integer or odd grid)."""
@@ -70,10 +83,11 @@ def derived(name: str) -> Severity:
 SEVERITIES: dict[str, Severity] = _Table(
     (s.condition, s)
     for s in (
-        Severity("low_light", "gain", 1.0, 0.0),
-        Severity("overexposure", "factor", 1.0, 10.0),
+        Severity("low_light", "gain", 1.0, 0.0, monotone_until=0.99),  # gain >= 0.01
+        Severity("overexposure", "factor", 1.0, 10.0, monotone_until=5 / 9),  # factor <= 6
         Severity("motion_blur", "kernel", 1, 63, {"angle": 0.0}),
-        Severity("transient_occlusion", "size", 1, 224, {"p": 1.0}),  # p pinned to 1: every segment occluded
+        # p pinned to 1: every segment occluded; the DIR range ends at a 158 px occluder (half the frame)
+        Severity("transient_occlusion", "size", 1, 224, {"p": 1.0}, monotone_until=157 / 223),
         Severity("water_drop", "coverage", 0.0, 0.6),
         Severity("frame_loss", "p", 0.0, 1.0),
         Severity("substitution_prior", "p", 0.0, 1.0),

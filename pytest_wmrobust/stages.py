@@ -8,7 +8,12 @@ Stages 1-3 are measured at the task's start state on the first history window
 2. prediction: the degraded planner's selected sequence a* rolled out from both
    contexts; D_5 / D_context;
 3. planning: the 300 iteration-0 candidates scored under both contexts; the
-   clean winner's rank under degraded scores (1 = best, ties by index);
+   clean winner's rank under degraded scores (1 = best, ties by index), and
+   its regret: how much worse the degraded scores find it than their best,
+   as a fraction of the way from their best to their median candidate (0: it
+   stays the best; 1: it looks like a typical candidate). Rank counts
+   near-tied candidates as lost places; regret weighs them by cost, so it
+   means something on one task;
 4. outcome: paired closed-loop success (see :mod:`pytest_wmrobust.stats`).
 """
 
@@ -58,6 +63,7 @@ class InternalStages:
     residual: float  # D_5 / D_context (nan when the contexts are identical)
     clean_winner_rank: int
     same_top: bool
+    clean_winner_regret: float  # (deg[w] - min deg) / (median deg - min deg); nan when every candidate ties
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -91,12 +97,19 @@ def internal_stages(agent: Agent, call: FirstCall, goal: torch.Tensor, d_step: f
         d5 / d_context if d_context > 0 else float("nan"),
         rank,
         rank == 1,
+        regret(deg_scores, winner),
     )
+
+
+def regret(scores: torch.Tensor, chosen: int) -> float:
+    """How much worse ``scores`` (costs) find candidate ``chosen`` than their best, in units of the median's gap."""
+    best, typical = float(scores.min()), float(scores.median())
+    return (float(scores[chosen]) - best) / (typical - best) if typical > best else float("nan")
 
 
 def aggregate_internal(per_task: list[InternalStages]) -> dict:
     """Condition-level Stages 1-3: means of the distances, the mean (and median) of per-task D5/Dcontext ratios,
-    rank statistics, same-top count."""
+    rank and regret statistics, same-top count."""
     ranks = np.array([s.clean_winner_rank for s in per_task])
 
     def mean(key: str) -> float:  # over the tasks where it is defined (a residual is nan when nothing shifted)
@@ -104,6 +117,7 @@ def aggregate_internal(per_task: list[InternalStages]) -> dict:
         return float(np.mean(values)) if values else float("nan")
 
     residuals = [s.residual for s in per_task if s.residual == s.residual]
+    regrets = [s.clean_winner_regret for s in per_task if s.clean_winner_regret == s.clean_winner_regret]
     residual = mean("residual")  # the mean of per-task ratios D5/Dcontext over the tasks whose context shifted
     if not residuals and per_task and all(s.d_context == 0 and s.d5 == 0 for s in per_task):
         residual = 0.0  # no context shifted anywhere: nothing entered, so nothing persisted (not "unmeasured")
@@ -116,6 +130,8 @@ def aggregate_internal(per_task: list[InternalStages]) -> dict:
         "residual_median": float(np.median(residuals)) if residuals else float("nan"),
         "median_rank": float(np.median(ranks)),
         "worst_rank": int(ranks.max()),
+        "median_regret": float(np.median(regrets)) if regrets else float("nan"),
+        "worst_regret": float(np.max(regrets)) if regrets else float("nan"),
         "same_top": int(sum(s.same_top for s in per_task)),
         "same_top_fraction": float(np.mean([s.same_top for s in per_task])),
         "n": len(per_task),

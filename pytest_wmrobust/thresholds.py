@@ -27,10 +27,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+REGRET_MAX = 0.1  # placeholder, set from the shipped models' noise floor below
 DEFAULTS: dict[str, float] = {
     "repr_max": 5.0,  # Stage 1: D_repr (in units of the model's clean one-step change) must stay below
     "residual_max": 0.5,  # Stage 2: D5 / Dcontext must stay below: at most half the context shift persists
     "same_top_min": 0.5,  # Stage 3: fraction of tasks whose clean winner stays rank 1 must reach
+    "regret_max": REGRET_MAX,  # Stage 3 per task (fuzz, frontier): the clean winner's regret must stay at most
     "dsr_lower_min": -0.25,  # Stage 4: lower end of the dSR 95% Tango interval must stay above
     "recovery_min": 0.5,  # recovery: fraction of pairs where restoring the latest entry moves the plan toward clean
 }
@@ -38,6 +40,7 @@ DOC = {
     "repr_max": "Stage 1: D_repr < repr_max",
     "residual_max": "Stage 2: D5/Dcontext < residual_max",
     "same_top_min": "Stage 3: same-top fraction >= same_top_min",
+    "regret_max": "Stage 3 per task (fuzz, frontier): clean-winner regret <= regret_max",
     "dsr_lower_min": "Stage 4: lower bound of the dSR 95% interval > dsr_lower_min",
     "recovery_min": "recovery: fraction of pairs moving toward the clean plan >= recovery_min",
 }
@@ -48,6 +51,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "repr_max": (0.0, math.inf, "a number > 0"),
     "residual_max": (0.0, math.inf, "a number > 0"),
     "same_top_min": (0.0, 1.0, "a fraction in [0, 1]"),
+    "regret_max": (0.0, math.inf, "a number >= 0"),
     "dsr_lower_min": (-1.0, 1.0, "a number in [-1, 1]"),
     "recovery_min": (0.0, 1.0, "a fraction in [0, 1]"),
 }

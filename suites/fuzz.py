@@ -3,13 +3,16 @@
 Per condition, three tests:
 
 * ``test_stage_checks_hold_for_drawn_parameters``: every internal stage check
-  (the same thresholds as the sensing suite, on one task) holds for parameters
-  drawn over the condition's valid range; a violation shrinks to the mildest
-  failing parameters.
+  holds on one task for parameters drawn over the condition's valid range
+  (Stage 1 and 2 with the sensing suite's thresholds; Stage 3 per task: the
+  clean winner's regret at most ``regret_max``, see :mod:`pytest_wmrobust.checks`);
+  a violation shrinks to the mildest failing parameters.
 * ``test_more_severe_never_shifts_less`` (CheckList's DIR test): along the
   condition's severity (:mod:`pytest_wmrobust.severity`), a more severe setting
-  must not give a smaller Stage 1 shift on the same task. Tolerance: 5% of the
-  milder shift plus 0.05 d_step, so float noise is not a finding.
+  must not give a smaller Stage 1 shift on the same task, within the range
+  where the property is expected (``monotone_until``: while half the frame
+  still shows the scene). Tolerance: 5% of the milder shift plus 0.05 d_step,
+  so float noise is not a finding.
 * ``test_kept_example``: examples kept in ``[tool.wmrobust.fuzz]``, rerun as given.
 
 Effort is set by ``--wm-fuzz-profile`` (quick for CI, thorough to hunt).
@@ -42,9 +45,10 @@ def test_stage_checks_hold_for_drawn_parameters(condition, fuzz, draw):
 @given(draw=st.data())
 def test_more_severe_never_shifts_less(condition, fuzz, draw):
     severity = SEVERITIES[condition]
-    milder = draw.draw(st.integers(0, 99), label="milder severity (%)") / 100
-    step = draw.draw(st.integers(1, 100), label="severity step (%)") / 100
-    harsher = min(1.0, milder + step)
+    until = severity.monotone_until
+    milder = until * draw.draw(st.integers(0, 99), label="milder severity (% of the DIR range)") / 100
+    step = until * draw.draw(st.integers(1, 100), label="severity step (% of the DIR range)") / 100
+    harsher = min(until, milder + step)
     task = draw.draw(fuzz.task, label="task")
     mild, harsh = severity.params(milder), severity.params(harsher)
     d_mild, d_harsh = fuzz.shift(condition, mild, task), fuzz.shift(condition, harsh, task)

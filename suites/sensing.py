@@ -35,6 +35,7 @@ def test_planner_preference(condition: str, wm: WmFixture) -> None:
         check,
         condition,
         f"same-top {stage['same_top']}/{stage['n']}, median rank {stage['median_rank']}, "
+        f"median regret {stage['median_regret']:.3g}, "
         f"worst clean-winner ranks: {wm.drivers(condition, 'clean_winner_rank')}",
     )
 

@@ -2,7 +2,7 @@
 dense sweep, and the quick profile repeats exactly with and without xdist.
 
 Thresholds are set so that only Stage 1 of low_light can fail (``repr_max`` 0.25,
-the others unreachable); one task and the smoke planner keep runs short.
+the others, the per-task Stage 3 regret included, unreachable); one task and the smoke planner keep runs short.
 """
 
 import json
@@ -20,6 +20,7 @@ THRESHOLDS = """
 [tool.wmrobust]
 residual_max = 1000.0
 same_top_min = 0.0
+regret_max = 1000.0
 [tool.wmrobust.conditions.low_light]
 repr_max = 0.25
 """
