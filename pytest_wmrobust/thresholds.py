@@ -27,7 +27,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-REGRET_MAX = 0.1  # placeholder, set from the shipped models' noise floor below
+# The per-task Stage 3 default, from --suite=calibrate on the shipped models (paper planner, bf16, 50 tasks each):
+# under the window one env step older the clean winner's regret exceeds 0.25 on 0/50 tasks (DINO-WM scene-drawer,
+# largest 0.195), 1/50 (LeWM cube, 0.532; next 0.228) and 0/50 (DINO-WM cube, 0.213): clean noise fails it on at
+# most 5% of tasks for every shipped model (0.22 would be the least such value; 0.1 fails 26% of LeWM's tasks).
+REGRET_MAX = 0.25
 DEFAULTS: dict[str, float] = {
     "repr_max": 5.0,  # Stage 1: D_repr (in units of the model's clean one-step change) must stay below
     "residual_max": 0.5,  # Stage 2: D5 / Dcontext must stay below: at most half the context shift persists
