@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     import torch
 
     from .envs.manip_env import ManipEnv
+    from .recordings import RecordedStart
     from .tasks import Task
 
 SOURCES = {
@@ -44,7 +45,9 @@ INTERNAL_SOURCES = ("one_step_older", "rerendered")
 OTHER_SEED = 1  # planner_seed runs the clean loop under run seed + this
 
 
-def one_step_older(agent: Agent, task: Task, seed: int, goal: torch.Tensor, d_step: float) -> stages.InternalStages:
+def one_step_older(
+    agent: Agent, task: Task | RecordedStart, seed: int, goal: torch.Tensor, d_step: float
+) -> stages.InternalStages:
     """Stages 1-3 of clean sensing one env step late against clean sensing on time (a delay of one step)."""
     from . import degradations
 

@@ -19,6 +19,7 @@ import torch
 
 from .degradations import Condition
 from .planning import CEMPlanner, CEMSettings, Plan, Planner
+from .recordings import RecordedStart
 from .seeding import stable_seed
 from .sensing import SensingStream, Window
 from .tasks import Task, TaskSet
@@ -80,7 +81,7 @@ class Episode:
 RECORD = ("task", "condition", "success", "success_step", "terminal_error_mm", "steps", "plans")
 
 
-def planning_seed(run_seed: int, task: Task, call: int) -> int:
+def planning_seed(run_seed: int, task: Task | RecordedStart, call: int) -> int:
     """The CEM seed of planning call ``call`` of ``task``: shared by clean and degraded runs."""
     return stable_seed(run_seed, "plan", task.id, call)
 
@@ -110,9 +111,18 @@ class Agent:
         frame = self.env.reset_to(state)
         return frame, self.env.proprio()
 
-    def goal(self, task: Task) -> torch.Tensor:
-        frame, proprio = self.render(task.goal_state)
-        return self.model.encode(frame[None, None], proprio[None, None])[:, 0]
+    def goal(self, task: Task | RecordedStart) -> torch.Tensor:
+        """The goal latent: the task's goal state rendered, or a recorded start's goal frame."""
+        frame, proprio = task.goal if isinstance(task, RecordedStart) else self.render(task.goal_state)
+        return self.model.encode(frame[None, None], None if proprio is None else proprio[None, None])[:, 0]
+
+    def history(self, task: Task | RecordedStart) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """Frames, proprioception and actions up to the start: a task's pre-roll re-rendered from its stored
+        states, or a recorded start's as recorded."""
+        if isinstance(task, RecordedStart):
+            return task.frames, task.proprio, task.actions
+        rendered = [self.render(state) for state in task.preroll_states]  # the last is the start state
+        return np.stack([f for f, _ in rendered]), np.stack([p for _, p in rendered]), task.preroll_actions
 
     def past_actions(self, window: Window, log: list[np.ndarray]) -> torch.Tensor:
         """Normalised action blocks that followed the first T-1 entries, by the agent's own clock (clean indices)."""
@@ -128,16 +138,20 @@ class Agent:
     def context(self, window: Window) -> torch.Tensor:
         return self.model.encode(window.frames[None], None if window.proprio is None else window.proprio[None])
 
-    def start(self, task: Task, condition: Condition | None, run_seed: int) -> tuple[SensingStream, list[np.ndarray]]:
-        """The sensing stream filled with the re-rendered pre-roll, and the action log, at the task's start state."""
+    def start(
+        self, task: Task | RecordedStart, condition: Condition | None, run_seed: int
+    ) -> tuple[SensingStream, list[np.ndarray]]:
+        """The sensing stream filled with the pre-roll (``history``), and the action log, at the task's start."""
         stream = SensingStream(
             condition, seed=run_seed, history=self.model.history, frameskip=self.model.frameskip, task_id=task.id
         )
-        rendered = [self.render(state) for state in task.preroll_states]  # the last is the start state
-        stream.prefill(np.stack([f for f, _ in rendered]), np.stack([p for _, p in rendered]))
-        return stream, [np.asarray(a, np.float32) for a in task.preroll_actions]
+        frames, proprio, actions = self.history(task)
+        stream.prefill(frames, proprio)
+        return stream, [np.asarray(a, np.float32) for a in actions]
 
-    def first_call(self, task: Task, condition: Condition | None, run_seed: int, goal: torch.Tensor) -> FirstCall:
+    def first_call(
+        self, task: Task | RecordedStart, condition: Condition | None, run_seed: int, goal: torch.Tensor
+    ) -> FirstCall:
         """The first planning call alone (no closed loop): what Stages 1-3 need, for fuzzing and breaking points."""
         stream, log = self.start(task, condition, run_seed)
         window = stream.planning_window()

@@ -72,7 +72,7 @@ def build(env: str, render: str, n: int | None = None, out: Path | None = None, 
 
     taskset = tasks.load(env)
     out = out or sidecar_path(env, render)
-    digests = render_digests(taskset, render, tasks.pick(taskset, n))
+    digests = render_digests(taskset, render, tasks.pick(taskset.tasks, n))
     record = {
         "format_version": FORMAT_VERSION,
         "env": env,

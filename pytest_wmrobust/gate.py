@@ -169,9 +169,14 @@ def compare(current: dict, baseline: dict, rules: list[Rule]) -> list[Comparison
             continue
         for rule in rules:
             section, key, _ = METRICS[rule.metric]
+            if base["stages"].get(section) is None and res["stages"].get(section) is None:
+                continue  # a stage neither run measured (recorded episodes have no Stage 4): nothing to compare
             out.append(
                 Comparison(
-                    condition, rule, _number(base["stages"][section].get(key)), _number(res["stages"][section].get(key))
+                    condition,
+                    rule,
+                    _number((base["stages"].get(section) or {}).get(key)),
+                    _number((res["stages"].get(section) or {}).get(key)),
                 )
             )
     if not out:

@@ -252,6 +252,31 @@ OPTIONS: tuple[Option, ...] = (
         default="2",
         metavar="M",
     ),
+    Option(
+        "--wm-episodes",
+        "wm_episodes",
+        "Stages 1-3 on recorded episodes (a folder of .npz files, see pytest_wmrobust.recordings) instead of the "
+        "simulator's tasks; Stage 4 is not measured",
+        str,
+        metavar="DIR",
+    ),
+    Option(
+        "--wm-episode-stride",
+        "wm_episode_stride",
+        "with --wm-episodes: steps between start points (default 10)",
+        _positive_int("--wm-episode-stride"),
+        default="10",
+        metavar="K",
+    ),
+    Option(
+        "--wm-goal-offset",
+        "wm_goal_offset",
+        "with --wm-episodes: the goal of a start point is the recorded frame N steps later (default 20), unless "
+        "the episode records a goal_frame",
+        _positive_int("--wm-goal-offset"),
+        default="20",
+        metavar="N",
+    ),
     Option("--wm-report", "wm_report", "write report.json, report.md and report.html into DIR", str, metavar="DIR"),
     Option(
         "--wm-cache",

@@ -55,7 +55,7 @@ def pytest_configure(config: pytest.Config) -> None:
     except thresholds.ThresholdError as err:
         raise pytest.UsageError(str(err)) from None
     gate = _gate(settings.compare, settings.compare_fail) if settings.compare is not None else None
-    drift = _preflight(config, settings, gate)
+    drift, n_tasks = _preflight(config, settings, gate)
     config.stash[SETTINGS] = settings
     config.stash[RUN.state] = state = RunState(settings, table, gate, drift)
     config.pluginmanager.register(conditions, "wmrobust-conditions")
@@ -63,13 +63,13 @@ def pytest_configure(config: pytest.Config) -> None:
     config.pluginmanager.register(fuzz, "wmrobust-fuzz")
     config.pluginmanager.register(frontier, "wmrobust-frontier")
     fuzz_profiles.register(settings.fuzz_profile, settings.cache_dir)
-    _live_progress(config, state)  # after the fuzz profile: it imports the suite module
+    _live_progress(config, state, n_tasks)  # after the fuzz profile: it imports the suite module
     config.pluginmanager.register(Collector(config), "wmrobust-collector")
     if settings.suite is not None:
         _collect_suite(config, settings.suite)
 
 
-def _live_progress(config: pytest.Config, state: RunState) -> None:
+def _live_progress(config: pytest.Config, state: RunState, n_tasks: int) -> None:
     """Finished episodes go to a progress board on the reporting process: directly, or from xdist workers by channel."""
     from . import live
 
@@ -79,40 +79,46 @@ def _live_progress(config: pytest.Config, state: RunState) -> None:
         return
     import importlib
 
-    from . import registry, tasks
+    from . import registry
 
     settings = state.settings
     suite = importlib.import_module(f"pytest_wmrobust.suites.{settings.suite}") if settings.suite else None
     conditions = settings.conditions or getattr(suite, "CONDITIONS", registry.CONDITIONS)
-    n_tasks = len(tasks.pick(tasks.load(settings.env), settings.tasks))
     per_task = getattr(suite, "PROGRESS_PER_TASK", 1 + len(conditions))  # clean, then one unit per condition
     progress = live.LiveProgress(config, len(settings.models) * n_tasks * per_task, n_tasks)
     state.progress = progress.board.update
     config.pluginmanager.register(progress, "wmrobust-live")
 
 
-def _preflight(config: pytest.Config, settings: RunSettings, gate: tuple[dict, list[Rule]] | None) -> dict | None:
-    """Every start-up check, once, in the reporting process; returns the simulator drift record (or None)."""
+def _preflight(
+    config: pytest.Config, settings: RunSettings, gate: tuple[dict, list[Rule]] | None
+) -> tuple[dict | None, int]:
+    """Every start-up check, once, in the reporting process; returns the simulator drift record (or None) and how
+    many tasks (or recorded start points) the run measures (0 on a worker, which does not count)."""
     from . import preflight, stack, tasks
 
     if not preflight.is_controller(config):
-        return None
+        return None, 0
     try:
         if settings.report is not None:
             preflight.report_folder(settings.report)
         taskset = tasks.load(settings.env)
-        preflight.task_numbers(settings, len(taskset))
+        if settings.episodes is None:
+            preflight.task_numbers(settings, len(taskset))
         preflight.device(settings.device)
         precisions = preflight.models(settings)
-        run_tasks = tasks.pick(taskset, settings.tasks)
-        drift = preflight.simulator(settings, taskset, run_tasks)
+        if settings.episodes is None:
+            run_tasks = tasks.pick(taskset.tasks, settings.tasks)
+            drift, n_tasks, version = preflight.simulator(settings, taskset, run_tasks), len(run_tasks), taskset.version
+        else:  # recorded episodes: no simulator frames to check
+            drift, (n_tasks, version) = None, preflight.recorded(settings)
         if gate is not None:
             preflight.baseline_identity(
-                settings, taskset, stack.numerics(settings.device, precisions[settings.wm], settings.render), gate[0]
+                settings, version, stack.numerics(settings.device, precisions[settings.wm], settings.render), gate[0]
             )
     except (preflight.PreflightError, tasks.TaskSetError) as err:
         raise pytest.UsageError(str(err)) from None
-    return drift
+    return drift, n_tasks
 
 
 def _gate(compare: Path, compare_fail: str | None) -> tuple[dict, list[Rule]]:

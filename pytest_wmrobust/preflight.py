@@ -104,6 +104,35 @@ def models(settings: RunSettings) -> dict[str, str]:
     return precisions
 
 
+def recorded(settings: RunSettings) -> tuple[int, str]:
+    """``--wm-episodes``: every episode readable and in each model's action space, at least one start point, and
+    ``--wm-tasks`` among them; returns how many start points the run measures and the recorded set's version."""
+    from . import recordings
+    from .tasks import pick
+    from .wm import load_model
+
+    assert settings.episodes is not None
+    try:
+        found = recordings.load_folder(settings.episodes)
+        count = 0
+        for spec in settings.models:
+            model = load_model(spec, settings.env, settings.checkpoint, "cpu")
+            recordings.check_actions(found, model.env_action_dim, spec)
+            points = recordings.starts(
+                found, model.history, model.frameskip, settings.episode_stride, settings.goal_offset
+            )
+            count = max(count, len(points))
+    except recordings.EpisodeError as err:
+        raise PreflightError(str(err)) from None
+    choice = settings.tasks
+    if (isinstance(choice, tuple) and max(choice) >= count) or (isinstance(choice, int) and choice > count):
+        raise PreflightError(
+            f"--wm-tasks {choice}: the recorded episodes give {count} start points (0..{count - 1}; "
+            f"--wm-episode-stride {settings.episode_stride})"
+        )
+    return len(pick(range(count), choice)), recordings.version(found)
+
+
 def simulator(settings: RunSettings, taskset: TaskSet, tasks: list[Task]) -> dict | None:
     """Render the run's start frames (``--wm-render``) and compare them with the task set's digests of that render.
 
@@ -183,7 +212,7 @@ def _start_digests(render: str, taskset: TaskSet, tasks: list[Task]) -> tuple[di
     return digests.start, digests.simulator
 
 
-def baseline_identity(settings: RunSettings, taskset: TaskSet, numerics: dict, baseline: dict) -> None:
+def baseline_identity(settings: RunSettings, taskset_version: str, numerics: dict, baseline: dict) -> None:
     """The gate's identity check (``gate.mismatches``) on what is known before planning; the rest is checked after."""
     from .gate import mismatches
     from .planning import PROFILES
@@ -193,7 +222,7 @@ def baseline_identity(settings: RunSettings, taskset: TaskSet, numerics: dict, b
         "env": settings.env,
         "seed": settings.seed,
         **({"planner": PROFILES[settings.profile].to_dict()} if settings.planner == "cem" else {}),
-        "taskset": {"version": taskset.version, "tasks": tasks},
+        "taskset": {"version": taskset_version, "tasks": tasks},
         "numerics": numerics,
     }
     differ = mismatches(known, baseline, short=_short)

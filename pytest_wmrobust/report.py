@@ -95,9 +95,15 @@ def build_report(gathered: Gathered) -> dict:
         "packages": _versions(),
         "numerics": gathered.run.get("numerics"),
         "simulator_drift": gathered.drift,
+        "recorded": gathered.run.get("recorded"),
         "measures": {
             "distance": gathered.run.get("distance"),
-            "d_step": "median over the whole task set (whatever --wm-tasks picks) of the clean one-step change "
+            "d_step": (
+                "median over every recorded episode"
+                if gathered.run.get("recorded")
+                else "median over the whole task set"
+            )
+            + " (whatever --wm-tasks picks) of the clean one-step change "
             "d(E(f_t), E(f_t+frameskip)) along the pre-rolls; Stage 1 values are in its units",
             "residual": "Stage 2 is the mean over tasks of the per-task ratio D5/Dcontext (residual_median: their "
             "median); tasks whose context did not shift have no ratio, and when no task's context "
@@ -134,7 +140,7 @@ def build_report(gathered: Gathered) -> dict:
                 {results[k]["condition"]["name"]: results[k] for k in ordered if results[k]["model"] == m}
             )
             for m in models
-            if any(results[k]["model"] == m for k in ordered)
+            if any(results[k]["model"] == m and results[k]["stages"]["outcome"] is not None for k in ordered)
         },
         "gate": gathered.gate,
     }

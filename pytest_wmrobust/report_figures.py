@@ -65,7 +65,9 @@ def figure_png(report: dict) -> bytes:
     x = list(range(len(keys)))
     fig, axes = plt.subplots(1, 4, figsize=(18, 4.6), constrained_layout=True)
     for ax, (title, (section, key), limit_key, check) in zip(axes, FIGURE_STAGES, strict=True):
-        values = [float("nan") if r["stages"][section].get(key) is None else r["stages"][section][key] for r in res]
+        values = [
+            float("nan") if (r["stages"][section] or {}).get(key) is None else r["stages"][section][key] for r in res
+        ]
         bars = ax.bar(x, values, color=colours, width=0.7)
         for i, (bar, k) in enumerate(zip(bars, keys, strict=True)):
             outcome = verdicts.get((k, check))
@@ -78,9 +80,21 @@ def figure_png(report: dict) -> bytes:
             limit = limits.get(k, {}).get(limit_key)
             if limit is not None:
                 ax.hlines(limit, i - 0.45, i + 0.45, color="k", lw=1.6, label="threshold" if i == 0 else None)
-        if section == "outcome":
-            low = [r["stages"]["outcome"]["ci_low"] for r in res]
-            high = [r["stages"]["outcome"]["ci_high"] for r in res]
+        if section == "outcome" and all(r["stages"]["outcome"] is None for r in res):
+            ax.text(
+                0.5,
+                0.5,
+                "not measured\n(recorded episodes:\nno closed loop)",
+                ha="center",
+                va="center",
+                transform=ax.transAxes,
+                fontsize=10,
+                color="grey",
+            )
+        elif section == "outcome":
+            nan = {"ci_low": float("nan"), "ci_high": float("nan")}
+            low = [(r["stages"]["outcome"] or nan)["ci_low"] for r in res]
+            high = [(r["stages"]["outcome"] or nan)["ci_high"] for r in res]
             ax.errorbar(
                 x,
                 values,

@@ -16,6 +16,7 @@ from .report_text import (
     frontier_rows,
     params_text,
     precision_of,
+    recorded_line,
     recovery_lines,
     rows,
     suggested_toml,
@@ -42,6 +43,8 @@ def markdown(report: dict) -> str:
             f"{measures['residual']}.",
             "",
         ]
+    if report.get("recorded"):
+        lines += [f"**Recorded episodes:** {recorded_line(report['recorded'])}.", ""]
     if report.get("simulator_drift"):
         lines += [
             f"**Simulator drift (--wm-allow-drift):** {report['simulator_drift']['summary']}. Not comparable by "

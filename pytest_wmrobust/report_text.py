@@ -12,6 +12,15 @@ def rows(report: dict) -> list[list[str]]:
     out = []
     for name, res in report["conditions"].items():
         s, o = res["stages"]["internal"], res["stages"]["outcome"]
+        stage4 = (
+            ["not measured", "-", "-"]  # recorded episodes: no closed loop
+            if o is None
+            else [
+                f"{o['sr_clean']:.0%}->{o['sr_degraded']:.0%}",
+                f"{o['dsr']:+.2f} [{o['ci_low']:+.2f},{o['ci_high']:+.2f}]",
+                f"{o['down_flips']}/{o['up_flips']}",
+            ]
+        )
         out.append(
             [
                 name,
@@ -20,9 +29,7 @@ def rows(report: dict) -> list[list[str]]:
                 f"{s['median_rank']:g}",
                 f"{s['worst_rank']}",
                 f"{s['same_top']}/{s['n']}",
-                f"{o['sr_clean']:.0%}->{o['sr_degraded']:.0%}",
-                f"{o['dsr']:+.2f} [{o['ci_low']:+.2f},{o['ci_high']:+.2f}]",
-                f"{o['down_flips']}/{o['up_flips']}",
+                *stage4,
                 _exposure_cell(res.get("exposure", {})),
                 ", ".join(failed.get(name, [])) or "-",
             ]
@@ -54,6 +61,8 @@ def _exposure_cell(e: dict) -> str:
     """Temporal exposure: tasks exposed (latest entry stale) / tasks; exposed-subset success, clean -> degraded."""
     if not e or not e.get("kind"):
         return "-"
+    if e.get("first_call_only"):  # recorded episodes: the first planning window of each start point
+        return f"first window {e['tasks_first_call_exposed']} ({e['tasks_first_call_latest_exposed']})/{e['n']}"
     sub = e["exposed_subset"]
     return (
         f"{e['tasks_exposed']} ({e['tasks_latest_exposed']})/{e['n']}; "
@@ -71,7 +80,7 @@ def terminal_table(report: dict) -> str:
     lines.append(
         f"model {report['model']['spec']} ({(report['model']['digest'] or '')[:12]}), env {report['env']}, "
         f"seed {report['seed']}, planner {report['planner']}, rollouts in {precision_of(report)}, "
-        f"d_step {fmt(report['d_step'])} (whole task set); "
+        f"d_step {fmt(report['d_step'])} ({'every recorded episode' if report.get('recorded') else 'whole task set'}); "
         f"clean runs computed {clean['computed']}, reused {clean['reused']}; degraded runs computed "
         f"{degraded['computed']}, reused {degraded['reused']}"
         + (
@@ -84,12 +93,23 @@ def terminal_table(report: dict) -> str:
         lines.append(f"latent distance d: {report['measures']['distance']}; Stage 2 = mean of per-task D5/Dcontext")
     if report["checks"]:
         lines.append(check_counts(report))
+    if rec := report.get("recorded"):
+        lines.append(recorded_line(rec))
     if report.get("simulator_drift"):
         lines.append(
             f"SIMULATOR DRIFT (--wm-allow-drift): {report['simulator_drift']['summary']}; "
             "this report is not comparable by the release gate"
         )
     return "\n".join(lines)
+
+
+def recorded_line(rec: dict) -> str:
+    """Where a recorded run's start points came from (Stages 1-3 only)."""
+    return (
+        f"recorded episodes: {rec['folder']} ({len(rec['episodes'])} files, {rec['start_points']} start points, "
+        f"every {rec['stride']} steps, goal {rec['goal_offset']} steps on unless recorded); Stages 1-3 of each "
+        "start's first planning call; Stage 4 not measured (no closed loop)"
+    )
 
 
 def fmt(x: object) -> str:
@@ -244,9 +264,8 @@ def table2_rows(report: dict) -> list[list[str]]:
     for res in report["conditions"].values():
         s, e = res["stages"]["internal"], res.get("exposure", {})
         o = res["stages"]["outcome"]
-        wins = round(o["sr_degraded"] * o["n"])
-        success = f"{wins}/{o['n']}"
-        if e.get("kind"):
+        success = "not measured" if o is None else f"{round(o['sr_degraded'] * o['n'])}/{o['n']}"
+        if o is not None and e.get("kind"):
             sub = e["exposed_subset"]
             success += f" ({sub['degraded_successes']}/{sub['n']})"
         out.append(

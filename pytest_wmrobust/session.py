@@ -11,7 +11,7 @@ Data flows one way: env -> sensing -> model -> planner -> stages -> report.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property, partial
 from pathlib import Path
@@ -28,6 +28,7 @@ if TYPE_CHECKING:
     from .degradations import Condition
     from .envs.manip_env import ManipEnv
     from .probe import Probe
+    from .recordings import RecordedStart, Recording
     from .tasks import Task, TaskSet
     from .wm import WorldModel
 
@@ -51,7 +52,7 @@ class ConditionResult:
     clean_solved_only: bool = False  # evaluated on the tasks the model solves under clean sensing (the cube suite)
     per_task: list[dict] = field(default_factory=list)
     internal: dict = field(default_factory=dict)
-    outcome: dict = field(default_factory=dict)
+    outcome: dict | None = field(default_factory=dict)  # None: not measured (recorded episodes have no closed loop)
     exposure: dict = field(default_factory=dict)
     frames: dict = field(default_factory=dict)  # the worst task's first-call window as PNG (HTML only, not report.json)
 
@@ -100,11 +101,45 @@ class WmSession:
         return tasks.load(self.settings.env)
 
     @cached_property
-    def tasks(self) -> list[Task]:
-        """The run's tasks: all, the first N, or the numbered ones (``--wm-tasks``; in range: checked at start)."""
-        from . import tasks
+    def recordings(self) -> list[Recording]:
+        """``--wm-episodes``: the recorded episodes (empty without it)."""
+        from . import recordings
 
-        return tasks.pick(self.taskset, self.settings.tasks)
+        return [] if self.settings.episodes is None else recordings.load_folder(self.settings.episodes)
+
+    @cached_property
+    def tasks(self) -> list[Task | RecordedStart]:
+        """The run's tasks, or with ``--wm-episodes`` its recorded start points: all, the first N, or the numbered
+        ones (``--wm-tasks``; in range: checked at start)."""
+        from . import recordings, tasks
+
+        if self.settings.episodes is None:
+            return tasks.pick(self.taskset.tasks, self.settings.tasks)
+        model, s = self.agent.model, self.settings
+        points = recordings.starts(self.recordings, model.history, model.frameskip, s.episode_stride, s.goal_offset)
+        return tasks.pick(points, s.tasks)
+
+    @property
+    def sim_tasks(self) -> list[Task]:
+        """The run's simulator tasks, for what needs a closed loop or a renderer (an error on recorded episodes)."""
+        if self.recorded:
+            raise ValueError(
+                "this needs the simulator's tasks (a closed loop or re-rendering); recorded episodes "
+                "(--wm-episodes) give Stages 1-3 of first planning calls only"
+            )
+        return self.tasks  # type: ignore[return-value]  # simulator tasks whenever nothing is recorded
+
+    @property
+    def recorded(self) -> bool:
+        """Does the run measure recorded episodes (Stages 1-3 only) rather than the simulator's tasks?"""
+        return self.settings.episodes is not None
+
+    @cached_property
+    def task_version(self) -> str:
+        """What identifies the run's tasks: the task set's version, or the recorded set's (``recordings.version``)."""
+        from . import recordings
+
+        return recordings.version(self.recordings) if self.recorded else self.taskset.version
 
     @cached_property
     def _loaded(self) -> tuple[WorldModel, str]:
@@ -150,17 +185,26 @@ class WmSession:
 
     @cached_property
     def d_step(self) -> float:
-        """The model's clean one-step change over the whole task set (never the run's subset), computed once, cached."""
+        """The model's clean one-step change over the whole task set, or every recorded episode (never the run's
+        subset), computed once, cached."""
         from .cache import RunCache
+
+        agent = self.agent
+        count = len(self.recordings) if self.recorded else len(self.taskset)
+
+        def measure() -> dict:
+            sequences = (
+                [(r.frames, r.proprio) for r in self.recordings]
+                if self.recorded
+                else [agent.history(t)[:2] for t in self.taskset.tasks]  # the pre-rolls, rendered
+            )
+            return {"d_step": stages.step_scale(agent.model, sequences, agent.model.frameskip), "tasks": count}
 
         fields = {k: self.run_fields()[k] for k in ("model_digest", "env", "taskset_version", "numerics")}
         entry = RunCache(self.cache_dir, "d_step").get(
             fields,
-            lambda: {
-                "d_step": stages.step_scale(self.agent, self.taskset.tasks, self.agent.model.frameskip),
-                "tasks": len(self.taskset),
-            },
-            valid=lambda v: isinstance(v["d_step"], float) and v["d_step"] > 0 and v["tasks"] == len(self.taskset),
+            measure,
+            valid=lambda v: isinstance(v["d_step"], float) and v["d_step"] > 0 and v["tasks"] == count,
         )
         return entry["d_step"]
 
@@ -178,11 +222,23 @@ class WmSession:
             "model": self.model,
             "model_digest": model.digest,
             "env": self.settings.env,
-            "taskset_version": self.taskset.version,
+            "taskset_version": self.task_version,
             "seed": self.settings.seed,
             "planner": self.agent.planner.describe(),
             "numerics": self.numerics,
             "distance": getattr(model, "distance_doc", "the model's own distance() (its planner cost)"),
+        } | ({"recorded": self.recorded_fields} if self.recorded else {})
+
+    @cached_property
+    def recorded_fields(self) -> dict:
+        """What a recorded run measured: the folder, each episode file (digest, frames) and how starts were chosen."""
+        s = self.settings
+        return {
+            "folder": str(s.episodes),
+            "episodes": [{"file": r.path.name, "sha256": r.digest, "frames": len(r.frames)} for r in self.recordings],
+            "stride": s.episode_stride,
+            "goal_offset": s.goal_offset,
+            "start_points": len(self.tasks),
         }
 
     @cached_property
@@ -213,11 +269,13 @@ class WmSession:
             from . import degradations, recovery
 
             cond = degradations.make(name)
-            pairs = [recovery.counterfactual(self.agent, t, cond, self.settings.seed, self.goal(t)) for t in self.tasks]
+            pairs = [
+                recovery.counterfactual(self.agent, t, cond, self.settings.seed, self.goal(t)) for t in self.sim_tasks
+            ]
             self.recoveries[name] = {"condition": name, "pairs": pairs, "summary": recovery.summarise(pairs)}
         return self.recoveries[name]
 
-    def goal(self, task: Task) -> torch.Tensor:
+    def goal(self, task: Task | RecordedStart) -> torch.Tensor:
         """The goal latent of ``task`` (always clean), encoded once per process."""
         if task.id not in self._goals:
             self._goals[task.id] = self.agent.goal(task)
@@ -248,21 +306,23 @@ class WmSession:
     def _internal_noise(self, name: str) -> dict:
         from . import calibration, envs
         from .cache import RunCache
+        from .tasks import Task
 
         seed, agent = self.settings.seed, self.agent
         fresh = envs.make(self.settings.env, envs.RENDERS[self.settings.render]) if name == "rerendered" else None
 
-        def measure(t: Task) -> dict:
+        def measure(t: Task | RecordedStart) -> dict:
             if fresh is None:
                 return {"internal": calibration.one_step_older(agent, t, seed, self.goal(t), self.d_step).to_dict()}
+            assert isinstance(t, Task)  # re-rendering needs a simulator task (``sim_tasks``)
             found, same = calibration.rerendered(agent, fresh, t, seed, self.goal(t), self.d_step)
             return {"internal": found.to_dict(), "identical": same}
 
+        tasks = self.tasks if fresh is None else self.sim_tasks
         jobs = [
-            (self.run_fields() | {"task": t.id, "noise": name}, partial(measure, t), _is_noise_record)
-            for t in self.tasks
+            (self.run_fields() | {"task": t.id, "noise": name}, partial(measure, t), _is_noise_record) for t in tasks
         ]
-        entries = RunCache(self.cache_dir, "noise").get_all(jobs, self._announce("degraded", self.tasks, name))
+        entries = RunCache(self.cache_dir, "noise").get_all(jobs, self._announce("degraded", tasks, name))
         per_task = [stages.InternalStages(**e["internal"]) for e in entries]
         identical = sum(e["identical"] for e in entries) if fresh is not None else None
         return calibration.internal_floor(per_task, identical)
@@ -270,7 +330,7 @@ class WmSession:
     def _outcome_noise(self) -> dict:
         from . import calibration
 
-        tasks, other = self.tasks, self.settings.seed + calibration.OTHER_SEED
+        tasks, other = self.sim_tasks, self.settings.seed + calibration.OTHER_SEED
         first = self.clean_cache.get_all([self._clean_job(t) for t in tasks], self._announce("clean", tasks))
         second = self.clean_cache.get_all(
             [self._clean_job(t, other) for t in tasks], self._announce("degraded", tasks, "planner_seed")
@@ -280,11 +340,12 @@ class WmSession:
     @cached_property
     def solved_tasks(self) -> list[Task]:
         """The run's tasks this model solves under clean sensing (clean runs cached as for every condition)."""
-        clean = self.clean_cache.get_all([self._clean_job(t) for t in self.tasks], self._announce("clean", self.tasks))
-        return [t for t, ep in zip(self.tasks, clean, strict=True) if ep["success"]]
+        tasks = self.sim_tasks
+        clean = self.clean_cache.get_all([self._clean_job(t) for t in tasks], self._announce("clean", tasks))
+        return [t for t, ep in zip(tasks, clean, strict=True) if ep["success"]]
 
     def _announce(
-        self, kind: str, tasks: list[Task], condition: str | None = None
+        self, kind: str, tasks: Sequence[Task | RecordedStart], condition: str | None = None
     ) -> Callable[[int, bool], None] | None:
         """The ``done`` callback of a cache pass that tells ``progress`` of each finished episode."""
         if self.progress is None:
@@ -310,7 +371,9 @@ class WmSession:
 
         cond = degradations.make(name)
         result = ConditionResult(cond.to_dict(), self.model, clean_solved_only)
-        tasks = self.solved_tasks if clean_solved_only else self.tasks
+        if self.recorded:
+            return self._recorded_condition(cond, result)
+        tasks = self.solved_tasks if clean_solved_only else self.sim_tasks
         if not tasks:
             raise ValueError(
                 f"{self.model} solves none of the {len(self.tasks)} {self.settings.env} tasks under clean "
@@ -349,7 +412,49 @@ class WmSession:
         self.results[name, clean_solved_only] = result
         return result
 
-    def _worst_task_frames(self, tasks: list[Task], result: ConditionResult, cond: Condition) -> dict:
+    def _recorded_condition(self, cond: Condition, result: ConditionResult) -> ConditionResult:
+        """Stages 1-3 of ``cond`` on every recorded start point (no closed loop: Stage 4 stays unmeasured)."""
+        from .recordings import RecordedStart
+
+        tasks = [t for t in self.tasks if isinstance(t, RecordedStart)]
+        jobs = [
+            (
+                self.run_fields() | {"task": t.id, "condition": cond.to_dict()},
+                partial(self._recorded_task, t, cond),
+                _is_recorded_record,
+            )
+            for t in tasks
+        ]
+        entries = self.degraded_cache.get_all(jobs, self._announce("degraded", tasks, cond.name))
+        for task, entry in zip(tasks, entries, strict=True):
+            result.per_task.append({"task": task.id, "direction": "recorded", **entry["internal"]} | entry["window"])
+        result.internal = stages.aggregate_internal([stages.InternalStages(**e["internal"]) for e in entries])
+        result.outcome = None
+        result.exposure = stages.first_window_exposure(cond, [e["window"] for e in entries])
+        result.frames = self._worst_task_frames(tasks, result, cond)
+        self.results[cond.name, False] = result
+        return result
+
+    def _recorded_task(self, task: RecordedStart, cond: Condition) -> dict:
+        """One recorded start point under one condition: Stages 1-3 of its first planning call, and what that
+        call's window carried."""
+        import numpy as np
+
+        goal = self.goal(task)
+        call = self.agent.first_call(task, cond, self.settings.seed, goal)
+        corrupted = call.window.corrupted
+        return {
+            "internal": stages.internal_stages(self.agent, call, goal, self.d_step).to_dict(),
+            "window": {
+                "first_window_clean": bool(np.array_equal(call.window.frames, call.clean_window.frames)),
+                "first_window_corrupted": bool(any(corrupted)),
+                "first_window_latest_corrupted": bool(corrupted[-1]),
+            },
+        }
+
+    def _worst_task_frames(
+        self, tasks: Sequence[Task | RecordedStart], result: ConditionResult, cond: Condition
+    ) -> dict:
         """The first-call window of the condition's worst task, clean beside degraded, as a PNG for the HTML report.
 
         Worst: the down-flip whose terminal error grew most, else the largest Stage 1 shift.
@@ -357,7 +462,7 @@ class WmSession:
         from .gallery import window_pair
 
         rows = result.per_task
-        flips = [r for r in rows if r["clean"]["success"] and not r["degraded"]["success"]]
+        flips = [r for r in rows if "clean" in r and r["clean"]["success"] and not r["degraded"]["success"]]
         if flips:
             row = max(flips, key=lambda r: r["degraded"]["terminal_error_mm"] - r["clean"]["terminal_error_mm"])
             grew = row["degraded"]["terminal_error_mm"] - row["clean"]["terminal_error_mm"]
@@ -409,6 +514,18 @@ def _is_degraded_record(value: dict) -> bool:
         and isinstance(value["first_window_clean"], bool)
         and Episode.is_record(value["degraded"])
         and _is_internal_record(value["internal"])
+    )
+
+
+def _is_recorded_record(value: dict) -> bool:
+    """Is a cached recorded-start entry (Stages 1-3 and its first window's flags) whole?"""
+    window = value.get("window")
+    return (
+        set(value) == {"internal", "window"}
+        and _is_internal_record(value["internal"])
+        and isinstance(window, dict)
+        and set(window) == {"first_window_clean", "first_window_corrupted", "first_window_latest_corrupted"}
+        and all(isinstance(v, bool) for v in window.values())
     )
 
 

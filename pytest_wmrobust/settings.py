@@ -30,6 +30,9 @@ class RunSettings:
     fuzz_profile: str = "quick"
     frontier_steps: int = 5
     calibrate_margin: float = 2.0  # --suite=calibrate: suggested thresholds this factor beyond the noise floor
+    episodes: Path | None = None  # --wm-episodes: recorded episodes instead of the simulator's tasks
+    episode_stride: int = 10
+    goal_offset: int = 20
     report: Path | None = None
     cache: Path | None = None
     compare: Path | None = None
@@ -84,6 +87,9 @@ class RunSettings:
             fuzz_profile=v["wm_fuzz_profile"],
             frontier_steps=v["wm_frontier_steps"],
             calibrate_margin=v["wm_calibrate_margin"],
+            episodes=None if v["wm_episodes"] is None else here / v["wm_episodes"],
+            episode_stride=v["wm_episode_stride"],
+            goal_offset=v["wm_goal_offset"],
             report=None if v["wm_report"] is None else here / v["wm_report"],
             cache=here / v["wm_cache"] if v["wm_cache"] else Path(config.rootpath) / ".wmrobust-cache",
             compare=None if v["wm_compare"] is None else here / v["wm_compare"],

@@ -29,7 +29,7 @@ from .closed_loop import Agent, Episode, FirstCall
 from .stats import paired_outcomes
 
 if TYPE_CHECKING:
-    from .tasks import Task
+    from .degradations import Condition
     from .wm import WorldModel
 
 LARGE_ERROR_MM = 40.0  # a terminal-error increase wider than one success tolerance
@@ -40,16 +40,14 @@ def window_distance(model: WorldModel, a: torch.Tensor, b: torch.Tensor) -> floa
     return float(model.distance(a, b).mean())
 
 
-def step_scale(agent: Agent, tasks: list[Task], frameskip: int) -> float:
-    """d_step: the median over tasks of the clean one-step change d(E(f_t), E(f_t+frameskip)) along pre-rolls."""
-    per_task = []
-    for task in tasks:
-        rendered = [agent.render(s) for s in task.preroll_states]
-        frames = np.stack([f for f, _ in rendered])[None]
-        proprio = np.stack([p for _, p in rendered])[None]
-        z = agent.model.encode(frames, proprio)[0]
-        per_task.append(float(agent.model.distance(z[:-frameskip], z[frameskip:]).mean()))
-    return float(np.median(per_task))
+def step_scale(model: WorldModel, histories: list[tuple[np.ndarray, np.ndarray | None]], frameskip: int) -> float:
+    """d_step: the median over clean frame sequences (the task set's pre-rolls, or recorded episodes) of their mean
+    one-step change d(E(f_t), E(f_t+frameskip)); ``histories`` holds each sequence's frames and proprioception."""
+    per_sequence = []
+    for frames, proprio in histories:
+        z = model.encode(frames[None], None if proprio is None else proprio[None])[0]
+        per_sequence.append(float(model.distance(z[:-frameskip], z[frameskip:]).mean()))
+    return float(np.median(per_sequence))
 
 
 @dataclass(frozen=True)
@@ -172,6 +170,19 @@ def exposure(clean: list[Episode], degraded: list[Episode]) -> dict:
     }
 
 
+def first_window_exposure(condition: Condition, windows: list[dict]) -> dict:
+    """Temporal exposure where only first planning calls exist (recorded episodes): how many start points'
+    first window carried a corrupted entry, and how many a corrupted latest entry."""
+    kind = condition.parts[1].episode(0).kind if condition.parts[1] is not None else ""
+    return {
+        "kind": kind,
+        "n": len(windows),
+        "first_call_only": True,
+        "tasks_first_call_exposed": sum(w["first_window_corrupted"] for w in windows),
+        "tasks_first_call_latest_exposed": sum(w["first_window_latest_corrupted"] for w in windows),
+    }
+
+
 def transitions(conditions: dict[str, dict]) -> dict:
     """Per family, over tasks x conditions: outcome flips, large terminal-error increases and how they overlap.
 
@@ -181,6 +192,10 @@ def transitions(conditions: dict[str, dict]) -> dict:
     """
     out: dict[str, dict] = {}
     for name, res in conditions.items():
+        if (
+            "stages" in res and res["stages"].get("outcome") is None
+        ):  # recorded episodes: no closed loop, no outcome to move
+            continue
         fam = out.setdefault(
             res["condition"]["family"],
             {

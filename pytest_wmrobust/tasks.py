@@ -21,9 +21,10 @@ import io
 import json
 import sys
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
@@ -31,6 +32,8 @@ from . import registry
 from .atomic import write_bytes_atomic
 from .progress import Progress
 from .seeding import stable_seed
+
+T = TypeVar("T")
 
 if TYPE_CHECKING:  # the envs import mujoco
     from .envs.manip_env import ManipEnv
@@ -143,11 +146,11 @@ def load(env_or_path: str | Path) -> TaskSet:
     return TaskSet(meta["env"], tasks, meta, hashlib.sha256(raw).hexdigest())
 
 
-def pick(taskset: TaskSet, choice: int | tuple[int, ...] | None) -> list[Task]:
-    """The tasks of a run: all (``None``), the first N, or the numbered ones."""
+def pick(items: Sequence[T], choice: int | tuple[int, ...] | None) -> list[T]:
+    """The tasks of a run (of a task set, or recorded start points): all (``None``), the first N, or the numbered."""
     if isinstance(choice, tuple):
-        return [taskset.tasks[i] for i in choice]
-    return taskset.tasks[: choice or len(taskset)]
+        return [items[i] for i in choice]
+    return list(items[: choice or len(items)])
 
 
 def _trajectory(

@@ -6,6 +6,8 @@ the user's ``[tool.wmrobust]`` table or the shipped defaults, through one
 :class:`~pytest_wmrobust.checks.StageCheck` per stage.
 """
 
+import pytest
+
 from pytest_wmrobust import checks
 from pytest_wmrobust.fixtures.wm_fixture import WmFixture
 
@@ -42,6 +44,8 @@ def test_planner_preference(condition: str, wm: WmFixture) -> None:
 
 def test_task_outcome(condition: str, wm: WmFixture) -> None:
     out = wm.result(condition).outcome
+    if out is None:
+        pytest.skip("Stage 4 not measured: recorded episodes (--wm-episodes) have no closed loop to run")
     check = checks.outcome(out["ci_low"], wm.threshold("dsr_lower_min", condition), out["n"])
     wm.verdict(
         check,
