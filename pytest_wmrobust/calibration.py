@@ -177,9 +177,12 @@ STAGES = {
 }
 
 
-def sources_for(stage: str) -> tuple[str, ...]:
-    """The noise sources a stage is judged on: the planner seed for Stage 4, the other two for Stages 1-3."""
-    return ("planner_seed",) if stage == "outcome" else INTERNAL_SOURCES
+def sources_for(stage: str, recorded: bool = False) -> tuple[str, ...]:
+    """The noise sources a stage is judged on: the planner seed for Stage 4, the other two for Stages 1-3; on
+    recorded episodes only the window one step older (nothing to re-render, no closed loop)."""
+    if stage == "outcome":
+        return () if recorded else ("planner_seed",)
+    return ("one_step_older",) if recorded else INTERNAL_SOURCES
 
 
 PER_TASK_FAILURES = 0.05  # a per-task check may fail clean noise on at most this fraction of tasks
@@ -195,7 +198,7 @@ def judge(stage: str, floors: dict[str, dict], threshold: Callable[[str], float]
         o = floors["planner_seed"]
         return checks.outcome(o["ci_low"], threshold(key), o["n"]), "planner_seed"
     found = []
-    for source in INTERNAL_SOURCES:
+    for source in [s for s in INTERNAL_SOURCES if s in floors]:
         agg = floors[source]["aggregate"]
         if stage == "representation":
             check = checks.representation(agg["d_repr"], threshold(key))
@@ -223,7 +226,7 @@ def stage_floor(stage: str, floors: dict[str, dict]) -> dict[str, dict]:
         return {"planner_seed": floors["planner_seed"]}
     metric = STAGES[stage][1]
     out = {}
-    for source in INTERNAL_SOURCES:
+    for source in [s for s in INTERNAL_SOURCES if s in floors]:
         f = floors[source]
         shown = {"aggregate": f["aggregate"][metric]} if stage == "planning" else dict(f[metric])
         shown |= {"aggregate": f["aggregate"][AGGREGATE[metric]]} if metric in AGGREGATE else {}

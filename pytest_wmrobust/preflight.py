@@ -112,6 +112,11 @@ def recorded(settings: RunSettings) -> tuple[int, str]:
     from .wm import load_model
 
     assert settings.episodes is not None
+    if settings.suite == "cube":
+        raise PreflightError(
+            "--suite=cube runs on the tasks each model solves in closed loop; recorded episodes (--wm-episodes) "
+            "have no closed loop: use --suite=sensing (or fuzz, frontier, recovery, calibrate) on them"
+        )
     try:
         found = recordings.load_folder(settings.episodes)
         count = 0

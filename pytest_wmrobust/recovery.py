@@ -17,6 +17,7 @@ import torch
 
 from .closed_loop import Agent, planning_seed
 from .degradations import Condition
+from .recordings import RecordedStart
 from .sensing import Window
 from .tasks import Task
 
@@ -35,7 +36,9 @@ def restore_latest(window: Window, clean: Window) -> Window:
     return dataclasses.replace(window, frames=frames, proprio=proprio, indices=indices)
 
 
-def counterfactual(agent: Agent, task: Task, condition: Condition, run_seed: int, goal: torch.Tensor) -> dict:
+def counterfactual(
+    agent: Agent, task: Task | RecordedStart, condition: Condition, run_seed: int, goal: torch.Tensor
+) -> dict:
     """Plans (a) degraded, (b) latest restored, (c) clean at the start state, and how far (a), (b) are from (c)."""
     stream, log = agent.start(task, condition, run_seed)
     degraded, clean = stream.planning_window(), stream.clean_window()

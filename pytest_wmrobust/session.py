@@ -269,9 +269,7 @@ class WmSession:
             from . import degradations, recovery
 
             cond = degradations.make(name)
-            pairs = [
-                recovery.counterfactual(self.agent, t, cond, self.settings.seed, self.goal(t)) for t in self.sim_tasks
-            ]
+            pairs = [recovery.counterfactual(self.agent, t, cond, self.settings.seed, self.goal(t)) for t in self.tasks]
             self.recoveries[name] = {"condition": name, "pairs": pairs, "summary": recovery.summarise(pairs)}
         return self.recoveries[name]
 
