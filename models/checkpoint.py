@@ -28,8 +28,14 @@ Stored = TypeVar("Stored", "DinoWM", "LeWM")  # the models kept in this format
 VERSION = 1
 
 
-def shipped(path: Path, model: str, env: str) -> Path:
-    """``path``, the shipped weights of ``model`` for ``env``; ``CheckpointError`` naming what is shipped if absent."""
+def shipped_path(model: str, env: str) -> Path:
+    """Where the shipped weights of ``model`` (``dinowm``, ``lewm``) for ``env`` live: ``models/<model>/<env>.pt``."""
+    return Path(__file__).parent / model / f"{env}.pt"
+
+
+def shipped(model: str, env: str) -> Path:
+    """The shipped weights of ``model`` for ``env``; ``CheckpointError`` naming what is shipped if absent."""
+    path = shipped_path(model, env)
     if not path.exists():
         names = sorted(p.stem for p in path.parent.glob("*.pt"))
         raise CheckpointError(

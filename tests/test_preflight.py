@@ -5,7 +5,7 @@ import json
 import pytest
 import torch
 
-from pytest_wmrobust.models import dinowm
+from pytest_wmrobust.models.checkpoint import shipped_path
 
 pytestmark = pytest.mark.slow  # each case starts pytest with the plugin, a model and the renderer
 
@@ -67,7 +67,7 @@ def assert_usage_error(pytester, result, pattern):
         (["--wm-checkpoint=garbage.pt"], "*garbage.pt: not a readable torch checkpoint*"),
         (["--wm-checkpoint=plain_dir"], "*checkpoint *plain_dir is a folder, but holds neither*"),
         (
-            ["--wm-checkpoint=" + str(dinowm.shipped_checkpoint("cube"))],
+            ["--wm-checkpoint=" + str(shipped_path("dinowm", "cube"))],
             "*were trained on cube data, but the run's env is scene-drawer; pass --wm-env cube*",
         ),
     ],

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from pytest_wmrobust.models import dinowm, lewm
+from pytest_wmrobust.models.checkpoint import shipped_path
 from pytest_wmrobust.wm import load_model
 
 
@@ -24,7 +24,7 @@ def test_dinowm_scene_drawer_loads_by_name_with_its_provenance():
     ):
         assert key in prov, key
     assert prov["predictor_val_loss"] < prov["predictor_copy_last_baseline"]
-    assert dinowm.shipped_checkpoint("scene-drawer").with_suffix(".md").read_text().count(prov["commit"]) == 1
+    assert shipped_path("dinowm", "scene-drawer").with_suffix(".md").read_text().count(prov["commit"]) == 1
     assert json.dumps(prov)  # plain data
 
 
@@ -35,8 +35,8 @@ def test_lewm_cube_loads_by_name_with_its_provenance():
         assert key in prov, key
     assert prov["val_prediction_loss"] < prov["copy_last_baseline"]
     assert prov["clean_success"]["tasks"] == 50 and prov["clean_success"]["planner"]["iterations"] == 30
-    assert lewm.shipped_checkpoint("cube").stat().st_size < 4_000_000
-    assert lewm.shipped_checkpoint("cube").with_suffix(".md").read_text().count(prov["commit"]) == 1
+    assert shipped_path("lewm", "cube").stat().st_size < 4_000_000
+    assert shipped_path("lewm", "cube").with_suffix(".md").read_text().count(prov["commit"]) == 1
 
 
 @pytest.mark.slow

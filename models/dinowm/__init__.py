@@ -15,14 +15,6 @@ if TYPE_CHECKING:
     from .model import DinoWM
     from .official import OfficialDinoWM
 
-HERE = Path(__file__).parent
-
-
-def shipped_checkpoint(env: str) -> Path:
-    """Where the shipped weights for ``env`` live."""
-    return HERE / f"{env}.pt"
-
-
 def load(env: str, checkpoint: Path | None = None, device: str = "cpu") -> DinoWM | OfficialDinoWM:
     """The DINO-WM for ``env``: shipped weights, a file of ours, or an official run folder (``hydra.yaml`` inside).
 
@@ -46,6 +38,4 @@ def load(env: str, checkpoint: Path | None = None, device: str = "cpu") -> DinoW
                 "dinov2_vits14.pth in the folder or name the file in WMROBUST_DINOV2"
             )
         return load_run_folder(checkpoint, dinov2, device)
-    return load_checkpoint(
-        checkpoint if checkpoint is not None else shipped(shipped_checkpoint(env), "dinowm", env), device
-    )
+    return load_checkpoint(checkpoint if checkpoint is not None else shipped("dinowm", env), device)

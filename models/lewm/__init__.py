@@ -15,19 +15,9 @@ if TYPE_CHECKING:
     from .model import LeWM
     from .upstream import UpstreamLeWM
 
-HERE = Path(__file__).parent
-
-
-def shipped_checkpoint(env: str) -> Path:
-    """Where the shipped weights for ``env`` live."""
-    return HERE / f"{env}.pt"
-
-
 def load(env: str, checkpoint: Path | None = None, device: str = "cpu") -> LeWM | UpstreamLeWM:
     """The LeWM for ``env``: shipped weights, a checkpoint file of ours, or a stable-worldmodel folder or file."""
     from ..checkpoint import shipped
     from .checkpoint import load_checkpoint
 
-    return load_checkpoint(
-        checkpoint if checkpoint is not None else shipped(shipped_checkpoint(env), "lewm", env), device
-    )
+    return load_checkpoint(checkpoint if checkpoint is not None else shipped("lewm", env), device)
