@@ -16,8 +16,12 @@ first 20 tasks of both task sets: an occluder of side 158 px covers half of a
 224 px frame; a gain of 0.01 turns 33% (scene-drawer) and 47% (cube) of the
 pixels black, 0.005 78% and 98%; a factor of 6 clips every channel of 33% and
 8% of the pixels to white, 8 of 67% and 54%. Blur, water drops (which refract,
-not blank) and the temporal conditions (real frames, only older) keep their
-content over the whole range.
+not blank), frame loss and substitution keep their content over the whole
+range. A delay keeps real frames but not direction: within one window span (10
+steps) each entry moves back along the motion the robot is in; further back an
+entry may come from an earlier motion that ended nearer the present (the arm
+came back), so the range stops at 10 steps (on task 39 of scene-drawer a delay
+of 23 steps shifts the latent less than one of 12).
 """
 
 from __future__ import annotations
@@ -93,7 +97,7 @@ SEVERITIES: dict[str, Severity] = _Table(
         Severity("substitution_prior", "p", 0.0, 1.0),
         Severity("substitution_current", "p", 0.0, 1.0),
         # delays up to the 30-step pre-roll: beyond it the first window can only repeat the oldest frame
-        Severity("delay_5", "steps", 0, 30),
-        Severity("delay_10", "steps", 0, 30),
+        Severity("delay_5", "steps", 0, 30, monotone_until=10 / 30),
+        Severity("delay_10", "steps", 0, 30, monotone_until=10 / 30),
     )
 )

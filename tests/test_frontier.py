@@ -21,9 +21,16 @@ def test_every_condition_has_a_valid_severity_from_identity_to_severe():
 
 
 def test_the_directional_range_ends_where_half_the_frame_is_blank():
-    """DIR ranges (``monotone_until``): a 158 px occluder (half of 224 x 224), gain 0.01, factor 6; else all."""
+    """DIR ranges (``monotone_until``): a 158 px occluder (half of 224 x 224), gain 0.01, factor 6, delays of one
+    window span; the rest over their whole range."""
     until = {name: sev.value(sev.monotone_until) for name, sev in SEVERITIES.items() if sev.monotone_until < 1}
-    assert until == {"transient_occlusion": 158, "low_light": pytest.approx(0.01), "overexposure": pytest.approx(6.0)}
+    assert until == {
+        "transient_occlusion": 158,
+        "low_light": pytest.approx(0.01),
+        "overexposure": pytest.approx(6.0),
+        "delay_5": 10,  # one window span
+        "delay_10": 10,
+    }
     for sev in SEVERITIES.values():
         assert sev.reference <= sev.monotone_until, f"{sev.condition}: the paper's setting lies outside its DIR range"
 
