@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     from .wm import WorldModel
 
 LARGE_ERROR_MM = 40.0  # a terminal-error increase wider than one success tolerance
+ENCODE_CHUNK = 256  # frames ``step_scale`` encodes at once
 
 
 def window_distance(model: WorldModel, a: torch.Tensor, b: torch.Tensor) -> float:
@@ -45,9 +46,16 @@ def step_scale(model: WorldModel, histories: list[tuple[np.ndarray, np.ndarray |
     one-step change d(E(f_t), E(f_t+frameskip)); ``histories`` holds each sequence's frames and proprioception."""
     per_sequence = []
     for frames, proprio in histories:
-        z = model.encode(frames[None], None if proprio is None else proprio[None])[0]
+        chunks = [  # long recordings are encoded in pieces (a pre-roll is one), so memory stays bounded
+            model.encode(
+                frames[None, i : i + ENCODE_CHUNK], None if proprio is None else proprio[None, i : i + ENCODE_CHUNK]
+            )[0]
+            for i in range(0, len(frames), ENCODE_CHUNK)
+        ]
+        z = torch.cat(chunks)
         per_sequence.append(float(model.distance(z[:-frameskip], z[frameskip:]).mean()))
     return float(np.median(per_sequence))
+
 
 
 @dataclass(frozen=True)
