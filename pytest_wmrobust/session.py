@@ -233,8 +233,10 @@ class WmSession:
     def recorded_fields(self) -> dict:
         """What a recorded run measured: the folder, each episode file (digest, frames) and how starts were chosen."""
         s = self.settings
+        assert s.episodes is not None
+        folder = s.episodes.relative_to(Path.cwd()) if s.episodes.is_relative_to(Path.cwd()) else s.episodes
         return {
-            "folder": str(s.episodes),
+            "folder": str(folder),  # as a reader of the report can follow it from where the run started
             "episodes": [{"file": r.path.name, "sha256": r.digest, "frames": len(r.frames)} for r in self.recordings],
             "stride": s.episode_stride,
             "goal_offset": s.goal_offset,
