@@ -17,11 +17,11 @@ first 20 tasks of both task sets: an occluder of side 158 px covers half of a
 pixels black, 0.005 78% and 98%; a factor of 6 clips every channel of 33% and
 8% of the pixels to white, 8 of 67% and 54%. Blur, water drops (which refract,
 not blank), frame loss and substitution keep their content over the whole
-range. A delay keeps real frames but not direction: within one window span (10
-steps) each entry moves back along the motion the robot is in; further back an
-entry may come from an earlier motion that ended nearer the present (the arm
-came back), so the range stops at 10 steps (on task 39 of scene-drawer a delay
-of 23 steps shifts the latent less than one of 12).
+range. A delay is not expected to hold it anywhere: its shift follows the
+recorded motion, not the setting (an entry further back can come from before
+the arm turned, nearer the present: on scene-drawer task 39 a 23-step delay
+shifts the latent less than a 12-step one, and a 10-step one less than an
+8-step one), so ``monotone_until = 0`` and the DIR test skips it.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ class Severity:
     mild: float
     severe: float
     fixed: dict[str, Any] = field(default_factory=dict)
-    monotone_until: float = 1.0  # the severity up to which the DIR property is expected to hold (see above)
+    monotone_until: float = 1.0  # the severity up to which the DIR property is expected (0: nowhere; see above)
 
     def value(self, s: float) -> float | int:
         """The parameter value at severity ``s`` in [0, 1] (rounded to the parameter's integer or odd grid)."""
@@ -97,7 +97,7 @@ SEVERITIES: dict[str, Severity] = _Table(
         Severity("substitution_prior", "p", 0.0, 1.0),
         Severity("substitution_current", "p", 0.0, 1.0),
         # delays up to the 30-step pre-roll: beyond it the first window can only repeat the oldest frame
-        Severity("delay_5", "steps", 0, 30, monotone_until=10 / 30),
-        Severity("delay_10", "steps", 0, 30, monotone_until=10 / 30),
+        Severity("delay_5", "steps", 0, 30, monotone_until=0.0),
+        Severity("delay_10", "steps", 0, 30, monotone_until=0.0),
     )
 )

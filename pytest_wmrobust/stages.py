@@ -57,7 +57,6 @@ def step_scale(model: WorldModel, histories: list[tuple[np.ndarray, np.ndarray |
     return float(np.median(per_sequence))
 
 
-
 @dataclass(frozen=True)
 class InternalStages:
     """Stages 1-3 of one task under one condition."""

@@ -21,18 +21,19 @@ def test_every_condition_has_a_valid_severity_from_identity_to_severe():
 
 
 def test_the_directional_range_ends_where_half_the_frame_is_blank():
-    """DIR ranges (``monotone_until``): a 158 px occluder (half of 224 x 224), gain 0.01, factor 6, delays of one
-    window span; the rest over their whole range."""
+    """DIR ranges (``monotone_until``): a 158 px occluder (half of 224 x 224), gain 0.01, factor 6, none for the
+    delays; the rest over their whole range."""
     until = {name: sev.value(sev.monotone_until) for name, sev in SEVERITIES.items() if sev.monotone_until < 1}
     assert until == {
         "transient_occlusion": 158,
         "low_light": pytest.approx(0.01),
         "overexposure": pytest.approx(6.0),
-        "delay_5": 10,  # one window span
-        "delay_10": 10,
+        "delay_5": 0,  # not expected at all: a delay's shift follows the recorded motion
+        "delay_10": 0,
     }
     for sev in SEVERITIES.values():
-        assert sev.reference <= sev.monotone_until, f"{sev.condition}: the paper's setting lies outside its DIR range"
+        if sev.monotone_until > 0:
+            assert sev.reference <= sev.monotone_until, f"{sev.condition}: the paper's setting is outside its range"
 
 
 def test_severity_rounds_to_the_parameter_grid_and_rejects_out_of_range():

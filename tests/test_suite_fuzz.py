@@ -118,3 +118,12 @@ def test_the_search_budget_counts_what_a_search_asks_for_not_what_this_process_h
     assert probe.internal("low_light", {"gain": 0.5}, 0) is seen  # asking again for the same setting does not
     with pytest.raises(BudgetExhausted):
         probe.internal("low_light", {"gain": 0.4}, 0)
+
+
+def test_a_directional_test_outside_its_expected_range_is_skipped_with_the_reason(pytester):
+    result = pytester.runpytest_subprocess(
+        "-p", "no:cacheprovider", "--wm=dinowm", "--suite=fuzz", "--wm-tasks=1", "--wm-profile=smoke",
+        "--wm-conditions=delay_5,low_light", "-k", "more_severe", "-rs",
+    )  # fmt: skip
+    result.assert_outcomes(passed=1, skipped=1)  # low_light is drawn within its range; delay_5 has none
+    result.stdout.fnmatch_lines(["*SKIPPED*delay_5: more severe need not shift more (its shift follows the recorded*"])

@@ -15,6 +15,7 @@ if TYPE_CHECKING:
     from .model import DinoWM
     from .official import OfficialDinoWM
 
+
 def load(env: str, checkpoint: Path | None = None, device: str = "cpu") -> DinoWM | OfficialDinoWM:
     """The DINO-WM for ``env``: shipped weights, a file of ours, or an official run folder (``hydra.yaml`` inside).
 

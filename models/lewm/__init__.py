@@ -15,6 +15,7 @@ if TYPE_CHECKING:
     from .model import LeWM
     from .upstream import UpstreamLeWM
 
+
 def load(env: str, checkpoint: Path | None = None, device: str = "cpu") -> LeWM | UpstreamLeWM:
     """The LeWM for ``env``: shipped weights, a checkpoint file of ours, or a stable-worldmodel folder or file."""
     from ..checkpoint import shipped
