@@ -67,11 +67,11 @@ class Collector:
                 self._sent.add(check["key"])
                 payload["result"] = session.results[memo].to_dict()
                 payload["frames"] = session.results[memo].frames
-            payload["run"] = session.run_fields() | {"d_step": session.d_step}
+            payload["run"] = session.report_fields()
         findings = item.stash.get(RUN.findings, None)
         if findings:
             payload["findings"] = findings
-            payload["run"] = self.state.session.run_fields() | {"d_step": self.state.session.d_step}
+            payload["run"] = self.state.session.report_fields()
         if payload:
             report.wmrobust = payload  # type: ignore[attr-defined]  # an extra report attribute: xdist forwards it
         return report

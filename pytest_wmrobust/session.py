@@ -227,7 +227,14 @@ class WmSession:
             "planner": self.agent.planner.describe(),
             "numerics": self.numerics,
             "distance": getattr(model, "distance_doc", "the model's own distance() (its planner cost)"),
-        } | ({"recorded": self.recorded_fields} if self.recorded else {})
+        }
+
+    def report_fields(self) -> dict:
+        """What the report says of this run: its identity (``run_fields``), d_step, and where recorded starts
+        came from (not part of cache keys: the episodes' digests are, in ``taskset_version``)."""
+        return (
+            self.run_fields() | {"d_step": self.d_step} | ({"recorded": self.recorded_fields} if self.recorded else {})
+        )
 
     @cached_property
     def recorded_fields(self) -> dict:
