@@ -165,7 +165,8 @@ OPTIONS: tuple[Option, ...] = (
     Option(
         "--wm-tasks",
         "wm_tasks",
-        "use the first N tasks of the fixed task set, or the task numbers listed (e.g. 3,7,28); default: all 50",
+        "use the first N tasks of the fixed task set (with --wm-episodes: of the recorded start points), or the "
+        "numbers listed (e.g. 3,7,28); default: all",
         _tasks,
         metavar="N|I,J",
     ),

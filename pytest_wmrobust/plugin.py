@@ -84,8 +84,9 @@ def _live_progress(config: pytest.Config, state: RunState, n_tasks: int) -> None
     settings = state.settings
     suite = importlib.import_module(f"pytest_wmrobust.suites.{settings.suite}") if settings.suite else None
     conditions = settings.conditions or getattr(suite, "CONDITIONS", registry.CONDITIONS)
-    clean = 0 if settings.episodes is not None else 1  # recorded episodes have no clean closed loop
-    per_task = getattr(suite, "PROGRESS_PER_TASK", clean + len(conditions))  # clean, then one unit per condition
+    recorded = settings.episodes is not None  # recorded episodes: no clean closed loop
+    units = getattr(suite, "progress_units", None)  # a suite whose units are not clean + one per condition
+    per_task = units(recorded) if units is not None else (0 if recorded else 1) + len(conditions)
     progress = live.LiveProgress(config, len(settings.models) * n_tasks * per_task, n_tasks)
     state.progress = progress.board.update
     config.pluginmanager.register(progress, "wmrobust-live")

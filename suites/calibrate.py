@@ -16,7 +16,11 @@ from pytest_wmrobust import calibration
 from pytest_wmrobust.fixtures.wm_fixture import WmFixture
 
 CONDITIONS = ()  # no condition: the noise sources take their place
-PROGRESS_PER_TASK = 1 + len(calibration.SOURCES)  # the clean episode and one unit per noise source
+
+
+def progress_units(recorded: bool) -> int:
+    """Progress units per task: the clean episode and one per noise source (recorded: the one-step-older only)."""
+    return 1 if recorded else 1 + len(calibration.SOURCES)
 
 
 @pytest.mark.parametrize("stage", list(calibration.STAGES))
