@@ -242,7 +242,10 @@ def suggested_toml(report: dict) -> str:
     if not suggested:
         return ""
     margin = rows[0]["margin"]
-    where = f"{report['env']}, {report['taskset']['tasks'] or 'all'} tasks, seed {report['seed']}, margin {margin:g}"
+    where = (
+        f"{report['env']}, {report['taskset']['tasks'] or 'all'} tasks, seed {report['seed']}, "
+        f"{report.get('profile', '')} planner, {precision_of(report)}, margin {margin:g}"
+    )
     return toml_block(report["model"]["spec"], suggested, where)
 
 
