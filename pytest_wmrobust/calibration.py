@@ -228,14 +228,19 @@ def stage_floor(stage: str, floors: dict[str, dict]) -> dict[str, dict]:
     out = {}
     for source in [s for s in INTERNAL_SOURCES if s in floors]:
         f = floors[source]
-        shown = {"aggregate": f["aggregate"][metric]} if stage == "planning" else dict(f[metric])
-        shown |= {"aggregate": f["aggregate"][AGGREGATE[metric]]} if metric in AGGREGATE else {}
-        shown["tasks"] = f["aggregate"]["n"]
+        shown = {} if stage == "planning" else dict(f[metric])  # same-top has no per-task distribution
+        shown |= {"aggregate": f["aggregate"][AGGREGATE[metric]], "tasks": f["aggregate"]["n"]}
         out[source] = shown | ({"identical_windows": f["identical_windows"]} if "identical_windows" in f else {})
     return out
 
 
-AGGREGATE = {"d_repr": "d_repr", "residual": "residual", "clean_winner_regret": "median_regret"}
+# noise metric -> the aggregate the suites check it by
+AGGREGATE = {
+    "d_repr": "d_repr",
+    "residual": "residual",
+    "same_top_fraction": "same_top_fraction",
+    "clean_winner_regret": "median_regret",
+}
 
 
 def _closeness(check: checks.StageCheck) -> float:

@@ -40,6 +40,11 @@ class FirstCall:
     plan: Plan
     seed: int
 
+    @property
+    def window_clean(self) -> bool:
+        """Did the planner consume exactly the clean window's frames (nothing corrupted reached it)?"""
+        return bool(np.array_equal(self.window.frames, self.clean_window.frames))
+
 
 @dataclass
 class Episode:

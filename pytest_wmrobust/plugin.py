@@ -108,15 +108,15 @@ def _preflight(
         if settings.episodes is None:
             preflight.task_numbers(settings, len(taskset))
         preflight.device(settings.device)
-        precisions = preflight.models(settings)
+        loaded = preflight.models(settings)
         if settings.episodes is None:
             run_tasks = tasks.pick(taskset.tasks, settings.tasks)
             drift, n_tasks, version = preflight.simulator(settings, taskset, run_tasks), len(run_tasks), taskset.version
         else:  # recorded episodes: no simulator frames to check
-            drift, (n_tasks, version) = None, preflight.recorded(settings)
+            drift, (n_tasks, version) = None, preflight.recorded(settings, loaded)
         if gate is not None:
             preflight.baseline_identity(
-                settings, version, stack.numerics(settings.device, precisions[settings.wm], settings.render), gate[0]
+                settings, version, stack.numerics(settings.device, loaded[settings.wm][1], settings.render), gate[0]
             )
     except (preflight.PreflightError, tasks.TaskSetError) as err:
         raise pytest.UsageError(str(err)) from None

@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     import pytest
 
     from .tasks import Task, TaskSet
+    from .wm import WorldModel
 
 
 class PreflightError(ValueError):
@@ -86,30 +87,30 @@ def device(spec: str) -> None:
         raise PreflightError(f"--wm-device {spec}: MPS is not available here; use --wm-device cpu")
 
 
-def models(settings: RunSettings) -> dict[str, str]:
+def models(settings: RunSettings) -> dict[str, tuple[WorldModel, str]]:
     """Load every model of the run once (on the CPU), so a bad factory, checkpoint, precision or planner fails now;
-    returns each spec's resolved precision (``precision.resolve``: what its sessions will record)."""
+    returns each spec's model and resolved precision (``precision.resolve``: what its sessions will record)."""
     from .planning import PROFILES, make_planner
     from .precision import resolve
     from .wm import CheckpointError, load_model
 
-    precisions = {}
+    loaded = {}
     for spec in settings.models:
         try:
             model = load_model(spec, settings.env, settings.checkpoint, "cpu")
-            precisions[spec] = resolve(settings.precision, model, settings.device)
+            loaded[spec] = model, resolve(settings.precision, model, settings.device)
             make_planner(settings.planner, model, PROFILES[settings.profile])  # a bad planner fails now too
         except (CheckpointError, ValueError) as err:
             raise PreflightError(str(err)) from None
-    return precisions
+    return loaded
 
 
-def recorded(settings: RunSettings) -> tuple[int, str]:
-    """``--wm-episodes``: every episode readable and in each model's action space, at least one start point, and
-    ``--wm-tasks`` among them; returns how many start points the run measures and the recorded set's version."""
+def recorded(settings: RunSettings, loaded: dict[str, tuple[WorldModel, str]]) -> tuple[int, str]:
+    """``--wm-episodes``: every episode readable and in the action space of each model (``loaded`` by ``models``),
+    at least one start point, and ``--wm-tasks`` among them; returns how many start points the run measures and
+    the recorded set's version."""
     from . import recordings
     from .tasks import pick
-    from .wm import load_model
 
     assert settings.episodes is not None
     if settings.suite == "cube":
@@ -120,8 +121,7 @@ def recorded(settings: RunSettings) -> tuple[int, str]:
     try:
         found = recordings.load_folder(settings.episodes)
         count = 0
-        for spec in settings.models:
-            model = load_model(spec, settings.env, settings.checkpoint, "cpu")
+        for spec, (model, _) in loaded.items():
             recordings.check_actions(found, model.env_action_dim, spec)
             points = recordings.starts(
                 found, model.history, model.frameskip, settings.episode_stride, settings.goal_offset

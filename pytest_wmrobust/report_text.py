@@ -123,7 +123,7 @@ def params_text(params: dict) -> str:
 FRONTIER_HEADER = [
     "condition",
     "stage",
-    "metric < or >= threshold",
+    "check",
     "breaks at",
     "last pass",
     "+/-",

@@ -445,15 +445,13 @@ class WmSession:
     def _recorded_task(self, task: RecordedStart, cond: Condition) -> dict:
         """One recorded start point under one condition: Stages 1-3 of its first planning call, and what that
         call's window carried."""
-        import numpy as np
-
         goal = self.goal(task)
         call = self.agent.first_call(task, cond, self.settings.seed, goal)
         corrupted = call.window.corrupted
         return {
             "internal": stages.internal_stages(self.agent, call, goal, self.d_step).to_dict(),
             "window": {
-                "first_window_clean": bool(np.array_equal(call.window.frames, call.clean_window.frames)),
+                "first_window_clean": call.window_clean,
                 "first_window_corrupted": bool(any(corrupted)),
                 "first_window_latest_corrupted": bool(corrupted[-1]),
             },
@@ -485,8 +483,6 @@ class WmSession:
 
     def _degraded_task(self, task: Task, cond: Condition) -> dict:
         """One task under one condition: the closed-loop episode and Stages 1-3 of its first planning call."""
-        import numpy as np
-
         degraded = self.agent.run(task, self.taskset, cond, self.settings.seed)
         call = degraded.first_call
         if call is None:
@@ -495,7 +491,7 @@ class WmSession:
         return {
             "internal": internal.to_dict(),
             "degraded": degraded.to_dict(),
-            "first_window_clean": bool(np.array_equal(call.window.frames, call.clean_window.frames)),
+            "first_window_clean": call.window_clean,
         }
 
 

@@ -78,4 +78,5 @@ def test_preflight_refuses_bf16_for_a_model_without_it(monkeypatch):
     settings = RunSettings(wm="mine.mod:factory", suite=None, seed=0, precision="bf16")
     with pytest.raises(preflight.PreflightError, match="model 'mine' has no compute_in"):
         preflight.models(settings)
-    assert preflight.models(RunSettings(wm="mine.mod:factory", suite=None, seed=0)) == {"mine.mod:factory": "fp32"}
+    loaded = preflight.models(RunSettings(wm="mine.mod:factory", suite=None, seed=0))
+    assert {spec: precision for spec, (_, precision) in loaded.items()} == {"mine.mod:factory": "fp32"}
